@@ -1,0 +1,23 @@
+"""Process-wide JAX settings lepjax relies on. Imported first by ``lepjax/__init__``.
+
+* ``--xla_cpu_use_fusion_emitters=false``: on XLA:CPU the fusion emitters make vmapped ``mjx.step``
+  100-700x slower and double compile time (SPEC.md section 8, measured again in BENCHMARKS.md).
+  It only takes effect if set before jax creates its CPU backend, hence this module.
+* float32 matmuls at full precision: RL is known to break under TF32 on GPUs (SPEC.md section 4).
+* ``LEPJAX_CACHE_DIR`` (optional): a persistent compilation cache; tests and benchmarks set it.
+"""
+import os
+
+_CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
+if _CPU_FLAG.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _CPU_FLAG).strip()
+
+import jax  # noqa: E402
+
+jax.config.update("jax_default_matmul_precision", "highest")
+
+_cache = os.environ.get("LEPJAX_CACHE_DIR")
+if _cache:
+    jax.config.update("jax_compilation_cache_dir", _cache)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)

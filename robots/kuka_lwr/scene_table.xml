@@ -1,0 +1,17 @@
+<!-- The LWR 4+ with the table of the contact tasks (2 force, 4 circle + force).
+     The table top is a collision plane at z = 0.10 m (robot base frame); the box under it is visual only.
+     Only the tool tip collides with it. A contact sensor reports the tip/table force. -->
+<mujoco model="kuka_lwr4p_table">
+  <include file="lwr4p.xml"/>
+  <worldbody>
+    <geom name="table_top" type="plane" pos="0 0 0.10" size="0.6 0.6 0.01" contype="1" conaffinity="1"
+          condim="3" friction="0.2 0.005 0.0001" rgba="0.55 0.4 0.25 1"/>
+    <geom name="table_body" type="box" pos="0.55 0 0.05" size="0.35 0.5 0.0495" contype="0" conaffinity="0"
+          rgba="0.45 0.32 0.2 1"/>
+  </worldbody>
+  <sensor>
+    <!-- force in the contact frame (normal, tangent1, tangent2) plus that frame's axes, so lepjax can
+         rotate it to the world frame; one slot (the sphere/plane pair has at most one contact). -->
+    <contact name="tip_table" geom1="tip" geom2="table_top" num="1" data="found force normal tangent"/>
+  </sensor>
+</mujoco>
