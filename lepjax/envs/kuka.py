@@ -104,6 +104,8 @@ class KukaEnv:
             return self.physics_step(d, a), None
 
         d, _ = jax.lax.scan(sub, state.data, None, length=C.CONTROL_SUBSTEPS)
+        # mjx.step leaves kinematics of the pre-integration q; refresh so EE pose matches qpos.
+        d = mjx.kinematics(self.mjx_model, d)
         new = self._measure(d, state.t + 1, state.ee_pos)
         obs = self.observation(new)
         terms = T.reward_terms(self.task, params, new.ee_pos, new.ee_vel, new.tilt, new.force)

@@ -27,6 +27,11 @@ CONTROL_DT = PHYSICS_DT * CONTROL_SUBSTEPS  # 0.01 s
 TABLE_Z = 0.10  # m, height of the table plane in the robot base frame
 TIP_RADIUS = 0.015  # m, radius of the spherical tool tip (MJCF geom "tip")
 SURFACE_Z = TABLE_Z + TIP_RADIUS  # m, tip-centre height when it touches the table
+# Tip/table contact is frictionless (MJCF condim="1"; ours). With Coulomb friction 0.2 (pyramidal or
+# elliptic cone, 4 or 20 solver iterations, solref 0.01-0.04) the contact chattered while the tip slid
+# under force control: in contact on only 16-48 % of steps at the same mean force (measured with the
+# scripted circle_force controller, CPU, 2026-12-13). The paper (Bullet) gives no friction value.
+TABLE_FRICTION = 0.0
 # Home pose: tool pointing straight down, tip 0.17 m above the table at x = 0.53 m (ours).
 HOME_QPOS = np.array([0.0, 0.5, 0.0, 1.6, 0.0, math.pi - 2.1, 0.0])
 START_NOISE = 0.05  # rad, uniform joint perturbation of the start pose each episode (ours)
@@ -57,9 +62,9 @@ VEL_SCALE = 0.10  # m/s: velocity error against v* times the tangent
 FORCE_SCALE = 3.0  # N: |F_n - F*|; without contact k(F*/3) < 0.07
 REWARD_WEIGHTS = {
     "reach": {"pos": 0.7, "ori": 0.3},
-    "force": {"pos": 0.35, "ori": 0.15, "force": 0.35, "contact": 0.15},
+    "force": {"pos": 0.3, "ori": 0.2, "force": 0.35, "contact": 0.15},
     "circle": {"pos": 0.4, "vel": 0.4, "ori": 0.2},
-    "circle_force": {"pos": 0.3, "vel": 0.25, "ori": 0.1, "force": 0.25, "contact": 0.1},
+    "circle_force": {"pos": 0.25, "vel": 0.3, "ori": 0.1, "force": 0.25, "contact": 0.1},
 }
 TASKS = tuple(EPISODE_STEPS)
 TABLE_TASKS = ("force", "circle_force")

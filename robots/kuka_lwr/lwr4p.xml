@@ -56,7 +56,7 @@
                       <inertial pos="0 0 0.05" mass="0.2" diaginertia="0.00017 0.00017 0.00001"/>
                       <geom name="tool_geom" type="cylinder" size="0.012 0.0425" pos="0 0 0.0425" rgba="0.6 0.6 0.6 1"/>
                       <geom name="tip" type="sphere" size="0.015" pos="0 0 0.1" contype="1" conaffinity="1"
-                            condim="3" friction="0.2 0.005 0.0001" rgba="0.1 0.1 0.9 1"/>
+                            condim="1" rgba="0.1 0.1 0.9 1"/>
                       <site name="ee" pos="0 0 0.1" size="0.004"/>
                     </body>
                   </body>

@@ -1,11 +1,13 @@
 <!-- The LWR 4+ with the table of the contact tasks (2 force, 4 circle + force).
      The table top is a collision plane at z = 0.10 m (robot base frame); the box under it is visual only.
-     Only the tool tip collides with it. A contact sensor reports the tip/table force. -->
+     Only the tool tip collides with it, frictionless (condim 1): with friction 0.2 MJX contact chattered
+     while the tip slid under force control (lepjax/envs/kuka_constants.py TABLE_FRICTION). A contact
+     sensor reports the tip/table force. -->
 <mujoco model="kuka_lwr4p_table">
   <include file="lwr4p.xml"/>
   <worldbody>
     <geom name="table_top" type="plane" pos="0 0 0.10" size="0.6 0.6 0.01" contype="1" conaffinity="1"
-          condim="3" friction="0.2 0.005 0.0001" rgba="0.55 0.4 0.25 1"/>
+          condim="1" rgba="0.55 0.4 0.25 1"/>
     <geom name="table_body" type="box" pos="0.55 0 0.05" size="0.35 0.5 0.0495" contype="0" conaffinity="0"
           rgba="0.45 0.32 0.2 1"/>
   </worldbody>

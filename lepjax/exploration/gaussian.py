@@ -1,0 +1,49 @@
+"""Gaussian action noise: i.i.d. N(0, sigma^2) per step and action dimension.
+
+Baselines' ``NormalActionNoise`` (baselines/ddpg/noise.py) with mean 0.
+"""
+import jax
+import jax.numpy as jnp
+
+from lepjax.exploration.base import (
+    DEFAULT_SIGMA, NoiseProcess, NoState, as_param, check_param_shape, check_positive_int,
+    keyword_checked,
+)
+from lepjax.pytree import pytree_dataclass
+
+
+@pytree_dataclass
+class GaussianParams:
+    """sigma: () or (action_size,) float32, standard deviation in action units (>= 0)."""
+
+    sigma: jax.Array
+
+
+def make_params(sigma=DEFAULT_SIGMA) -> GaussianParams:
+    """Validated Gaussian params (float32 arrays)."""
+    return GaussianParams(sigma=as_param("gaussian sigma", sigma, low=0.0))
+
+
+def check_params(params: GaussianParams, action_size: int) -> None:
+    """ValueError for a bad shape or (concrete) negative sigma."""
+    check_param_shape("gaussian", params, action_size)
+    as_param("gaussian sigma", params.sigma, low=0.0)
+
+
+def make_gaussian(action_size: int) -> NoiseProcess:
+    """The Gaussian process for ``action_size``-dimensional actions."""
+    action_size = check_positive_int("action_size", action_size)
+
+    def init(key, params: GaussianParams) -> NoState:
+        check_params(params, action_size)
+        return NoState()
+
+    def reset(key, state: NoState, params: GaussianParams) -> NoState:
+        return state
+
+    def sample(key, state: NoState, obs, t, params: GaussianParams):
+        eps = jax.random.normal(key, (action_size,), jnp.float32)
+        return params.sigma * eps, state
+
+    make = keyword_checked("gaussian", make_params)
+    return NoiseProcess("gaussian", action_size, make, init, reset, sample)
