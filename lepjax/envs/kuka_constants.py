@@ -58,13 +58,13 @@ MAX_REACH = 0.85
 # --- rewards (spec section 2 "suggested shape": k(x) = 1 - tanh(x), weights summing to 1) ---------
 POS_SCALE = 0.10  # m: k(d / POS_SCALE); 2 cm -> 0.80, 10 cm -> 0.24
 ORI_SCALE = 0.50  # rad: tilt of the tool axis from straight down
-VEL_SCALE = 0.10  # m/s: velocity error against v* times the tangent
+VEL_SCALE = 0.5  # x v*: velocity error |v - v* t| relative to the desired speed (0.3 v* scores < 0.12)
 FORCE_SCALE = 3.0  # N: |F_n - F*|; without contact k(F*/3) < 0.07
 REWARD_WEIGHTS = {
     "reach": {"pos": 0.7, "ori": 0.3},
-    "force": {"pos": 0.3, "ori": 0.2, "force": 0.35, "contact": 0.15},
+    "force": {"pos": 0.3, "ori": 0.25, "force": 0.3, "contact": 0.15},
     "circle": {"pos": 0.4, "vel": 0.4, "ori": 0.2},
-    "circle_force": {"pos": 0.25, "vel": 0.3, "ori": 0.1, "force": 0.25, "contact": 0.1},
+    "circle_force": {"pos": 0.25, "vel": 0.25, "ori": 0.15, "force": 0.25, "contact": 0.1},
 }
 TASKS = tuple(EPISODE_STEPS)
 TABLE_TASKS = ("force", "circle_force")

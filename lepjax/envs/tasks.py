@@ -124,7 +124,7 @@ def reward_terms(task: str, params: TaskParams, ee_pos, ee_vel, tilt, force) -> 
         dist, tangent = circle_geometry(ee_pos, params.center, params.radius)
         terms["pos"] = k(dist / C.POS_SCALE)
         vel_err = jnp.linalg.norm(ee_vel - params.speed * tangent)
-        terms["vel"] = terms["pos"] * k(vel_err / C.VEL_SCALE)  # no velocity reward far from the path
+        terms["vel"] = terms["pos"] * k(vel_err / (C.VEL_SCALE * params.speed))  # no velocity reward far from the path
     if task in C.TABLE_TASKS:
         contact = (force[2] > 1e-3).astype(jnp.float32)
         terms["force"] = k(jnp.abs(force[2] - params.force) / C.FORCE_SCALE)

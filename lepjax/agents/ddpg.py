@@ -1,0 +1,503 @@
+"""DDPG (Lillicrap et al. 2016) as in OpenAI Baselines (2018), pure JAX, one jitted program per run set.
+
+Usage::
+
+    cfg = ddpg.make_config("baselines", exploration="ou", total_steps=200_000)
+    hp = ddpg.make_hparams(cfg, noise={"sigma": 0.3})        # arrays; stack_params for many lanes
+    trainer = ddpg.make_train(cfg, env)
+    out = jax.jit(jax.vmap(trainer.train))(keys, env_params, hps)   # lanes: seeds x instances x values
+    out.curve            # (lanes, n_evals) noise-free mean returns at trainer.eval_steps
+    action = trainer.act(out.params, obs)                         # deterministic policy (one lane)
+
+Chunked (notebooks, progress bars, checkpoints, resume)::
+
+    state = trainer.init(key, env_params, hp)
+    for _ in range(k):
+        state, metrics = trainer.train_chunk(state, n_cycles)  # jit(train_chunk, static_argnums=1)
+        common.save_state(path, state)
+
+What a cycle does (Baselines ``ddpg/training.py``): ``rollout_steps`` (100) env steps with the
+behaviour policy, each stored in the replay ring and folded into the observation statistics, then
+``train_steps`` (50) gradient steps, each followed by a soft target update. Every ``eval_every`` env
+steps (a multiple of ``rollout_steps``) ``eval_episodes`` noise-free episodes give one point of the
+curve. One environment per lane (Baselines' default), wrapped in ``lepjax.envs.AutoReset``.
+
+Choices (all from Baselines unless marked):
+  * Networks: actor obs -> hidden (LayerNorm + ReLU) -> tanh; critic with the action concatenated
+    after the first hidden layer (``critic_action_layer=1``, Baselines ``ddpg/models.py`` and Lillicrap
+    et al. Sec. 7: "actions were not included until the 2nd hidden layer of Q"; 0 concatenates it to the
+    observation as later Baselines versions do). Final layers U(+-3e-3). ``baselines`` preset: hidden
+    weights Glorot uniform, biases 0 (``tf.layers.dense`` defaults), LayerNorm eps 1e-12
+    (``tc.layers.layer_norm``); ``lillicrap`` preset: 400-300, fan-in uniform hidden weights and biases,
+    final biases U(+-3e-3), tau 0.001, otherwise the same (LayerNorm instead of the paper's batch norm).
+  * Observations normalised by running mean/std (``mpi_running_mean_std``: var floor 1e-2), clipped
+    to +-5, for actor, critic and target networks; the replay stores raw observations.
+  * Critic loss mean((Q(s, a) - y)^2), y = r + gamma (1 - terminated) Q'(s', mu'(s')); L2 1e-2 on the
+    critic's hidden kernels (not its output layer, as later Baselines: ``'output' not in var.name``);
+    actor loss -mean(Q(s, mu(s))); both gradients from the same pre-update parameters; Adam in
+    Baselines' ``MpiAdam`` form (eps added to the uncorrected sqrt(v), ``eps_hat=True``).
+  * Truncated episodes bootstrap (only ``terminated`` stops it): ours, Baselines stores ``done``.
+  * Exploration: any ``lepjax.exploration`` process (by name, or a ``NoiseProcess`` object, e.g. LEP):
+    ``noise, state = process.sample(key, state, obs_normalised, t, hparams.noise)``, action
+    ``clip(mu(s) + noise, -1, 1)``; ``reset`` at every episode start; never annealed. The process sees
+    the *normalised, clipped* observation and the step t within the episode. ``param_noise`` acts with
+    a copy of the actor perturbed at each episode start (``perturb_params`` with the current stddev)
+    and adapts the stddev every ``param_noise_interval`` (50) gradient steps on a replay batch, once
+    the replay holds a batch (Baselines ``adapt_param_noise``).
+Everything a lane needs (key, task instance, hyperparameters) is an argument: no host callbacks.
+"""
+import dataclasses
+from typing import Any, NamedTuple, Union
+
+import jax
+import jax.numpy as jnp
+
+from lepjax import exploration, normalize, replay
+from lepjax.agents import common
+from lepjax.envs.wrappers import AutoReset
+from lepjax.evaluation import evaluate
+from lepjax.exploration import NOISE_NAMES, NoiseProcess, param_noise
+from lepjax.nn import BASELINES_LAYER_NORM_EPS, DDPG_FINAL_INIT_SCALE, fan_in_uniform, glorot_uniform, uniform, zeros
+from lepjax.nn.mlp import layer_norm, mlp_apply, mlp_init
+from lepjax.optim import adam, add_l2, apply_updates, chain, is_weight
+from lepjax.pytree import pytree_dataclass
+
+WHO = "ddpg"
+INITS = ("glorot", "fan_in")
+
+PRESETS = {
+    # OpenAI Baselines DDPG (ddpg/ddpg.py learn() defaults and ddpg/models.py); SPEC.md section 4.
+    "baselines": dict(
+        config=dict(hidden=(64, 64), init="glorot", ln_eps=BASELINES_LAYER_NORM_EPS, exploration="param_noise"),
+        hparams=dict(actor_lr=1e-4, critic_lr=1e-3, critic_l2=1e-2, gamma=0.99, tau=0.01),
+        # Baselines' default noise_type "adaptive-param_0.2".
+        noise={"param_noise": {"sigma": 0.2}},
+    ),
+    # Lillicrap et al. 2016, Sec. 7: 400-300, tau 0.001, fan-in init, OU(theta 0.15, sigma 0.2).
+    "lillicrap": dict(
+        config=dict(hidden=(400, 300), init="fan_in", ln_eps=BASELINES_LAYER_NORM_EPS, exploration="ou"),
+        hparams=dict(actor_lr=1e-4, critic_lr=1e-3, critic_l2=1e-2, gamma=0.99, tau=0.001),
+        noise={"ou": {"sigma": 0.2}},
+    ),
+}
+PRESET_NAMES = tuple(PRESETS)
+
+
+@dataclasses.dataclass(frozen=True)
+class DDPGConfig:
+    """Static settings (shapes, loop lengths, choices). Numbers that may vary across lanes are in
+    ``DDPGHParams``. Build with ``make_config(preset, **overrides)``; validated on construction."""
+
+    preset: str = "baselines"
+    hidden: tuple = (64, 64)
+    init: str = "glorot"  # "glorot": Baselines (Glorot weights, zero biases); "fan_in": Lillicrap et al.
+    ln_eps: float = BASELINES_LAYER_NORM_EPS
+    critic_action_layer: int = 1  # critic layer whose input gets the action appended (0 = with the obs)
+    batch_size: int = 64
+    replay_capacity: int = 1_000_000  # sized explicitly (Baselines Memory(limit=int(1e6)))
+    rollout_steps: int = 100  # Baselines nb_rollout_steps
+    train_steps: int = 50  # Baselines nb_train_steps
+    total_steps: int = 1_024_000  # env steps per lane (Baselines: 500 epochs x 20 x 100 = 1e6; ours: 20 x 51_200)
+    eval_every: int = 51_200  # env steps between curve points (multiple of rollout_steps); ours: the
+    # smallest grid shared with PPO (51_200 = 512 DDPG cycles = 25 ppo2 updates of 2048 steps)
+    eval_episodes: int = 10  # noise-free episodes per curve point; ours
+    exploration: Union[str, NoiseProcess] = "param_noise"
+    noise_static: tuple = ()  # extra static settings for make_noise, ((name, value), ...)
+    param_noise_interval: int = 50  # Baselines param_noise_adaption_interval
+    normalize_obs: bool = True
+    obs_clip: float = normalize.DDPG_OBS_CLIP
+
+    def __post_init__(self):
+        if self.preset not in PRESETS:
+            raise ValueError(f"{WHO}: unknown preset {self.preset!r}; valid: {list(PRESET_NAMES)}")
+        object.__setattr__(self, "hidden", common.hidden_sizes(WHO, self.hidden))
+        if self.init not in INITS:
+            raise ValueError(f"{WHO}: unknown init {self.init!r}; valid: {list(INITS)}")
+        common.positive_float(WHO, "ln_eps", self.ln_eps)
+        cal = self.critic_action_layer
+        if isinstance(cal, bool) or not isinstance(cal, int) or not 0 <= cal <= len(self.hidden):
+            raise ValueError(f"{WHO}: critic_action_layer must be an int in [0, {len(self.hidden)}], got {cal!r}")
+        for name in ("batch_size", "replay_capacity", "rollout_steps", "train_steps", "total_steps",
+                     "eval_every", "eval_episodes", "param_noise_interval"):
+            common.positive_int(WHO, name, getattr(self, name))
+        if self.replay_capacity < self.batch_size:
+            raise ValueError(
+                f"{WHO}: replay_capacity {self.replay_capacity} is smaller than batch_size {self.batch_size}"
+            )
+        if self.eval_every % self.rollout_steps:
+            raise ValueError(
+                f"{WHO}: eval_every {self.eval_every} must be a multiple of rollout_steps {self.rollout_steps}"
+            )
+        if self.total_steps % self.eval_every:
+            raise ValueError(f"{WHO}: total_steps {self.total_steps} must be a multiple of eval_every {self.eval_every}")
+        if isinstance(self.exploration, str):
+            if self.exploration not in NOISE_NAMES:
+                raise ValueError(
+                    f"{WHO}: unknown exploration process {self.exploration!r}; valid: {list(NOISE_NAMES)} "
+                    "or a lepjax.exploration.NoiseProcess"
+                )
+        elif not isinstance(self.exploration, NoiseProcess):
+            raise ValueError(f"{WHO}: exploration must be a name or a NoiseProcess, got {self.exploration!r}")
+        static = dict(self.noise_static) if not isinstance(self.noise_static, dict) else self.noise_static
+        object.__setattr__(self, "noise_static", tuple(sorted(static.items())))
+        common.positive_float(WHO, "obs_clip", self.obs_clip)
+
+    @property
+    def noise_name(self) -> str:
+        return self.exploration if isinstance(self.exploration, str) else self.exploration.name
+
+    @property
+    def cycles_per_eval(self) -> int:
+        return self.eval_every // self.rollout_steps
+
+    @property
+    def n_cycles(self) -> int:
+        return self.total_steps // self.rollout_steps
+
+    @property
+    def n_evals(self) -> int:
+        return self.total_steps // self.eval_every
+
+
+def make_config(preset: str = "baselines", **overrides) -> DDPGConfig:
+    """The ``preset`` ("baselines" or "lillicrap") config with ``overrides`` (DDPGConfig fields)."""
+    if preset not in PRESETS:
+        raise ValueError(f"{WHO}: unknown preset {preset!r}; valid: {list(PRESET_NAMES)}")
+    valid = {f.name for f in dataclasses.fields(DDPGConfig)} - {"preset"}
+    unknown = sorted(set(overrides) - valid)
+    if unknown:
+        raise ValueError(f"{WHO}: unknown config field(s) {unknown}; valid: {sorted(valid)}")
+    return DDPGConfig(preset=preset, **{**PRESETS[preset]["config"], **overrides})
+
+
+@pytree_dataclass
+class DDPGHParams:
+    """Scalars (float32) that may differ across lanes; ``noise``: the exploration process' params."""
+
+    actor_lr: jax.Array
+    critic_lr: jax.Array
+    critic_l2: jax.Array
+    gamma: jax.Array
+    tau: jax.Array
+    noise: Any
+
+
+def check_hparams(hp: DDPGHParams) -> None:
+    """ValueError for a concrete out-of-range value (traced values pass)."""
+    for name in ("actor_lr", "critic_lr", "critic_l2"):
+        common.check_range(WHO, name, getattr(hp, name), 0.0, float("inf"))
+    common.check_range(WHO, "gamma", hp.gamma, 0.0, 1.0)
+    common.check_range(WHO, "tau", hp.tau, 0.0, 1.0, low_open=True)
+
+
+def make_hparams(config: DDPGConfig, *, noise=None, **overrides) -> DDPGHParams:
+    """The preset's hyperparameters with ``overrides`` (actor_lr, critic_lr, critic_l2, gamma, tau), as
+    float32 arrays. ``noise``: a dict of overrides for the process' ``make_params`` (e.g.
+    ``{"sigma": 0.3}``) merged over the preset's, or a ready params pytree."""
+    preset = PRESETS[config.preset]
+    unknown = sorted(set(overrides) - set(preset["hparams"]))
+    if unknown:
+        raise ValueError(f"{WHO}: unknown hyperparameter(s) {unknown}; valid: {sorted(preset['hparams'])}")
+    values = {**preset["hparams"], **overrides}
+    for k, v in values.items():
+        if jnp.ndim(v) != 0:
+            raise ValueError(f"{WHO}: {k} must be a scalar per lane (stack_params for lanes), got shape {jnp.shape(v)}")
+    if noise is None or isinstance(noise, dict):
+        defaults = preset["noise"].get(config.noise_name, {}) if isinstance(config.exploration, str) else {}
+        kwargs = {**defaults, **(noise or {})}
+        if isinstance(config.exploration, str):
+            noise = exploration.default_params(config.exploration, **kwargs)
+        else:
+            noise = config.exploration.make_params(**kwargs)
+    hp = DDPGHParams(noise=noise, **{k: jnp.asarray(v, jnp.float32) for k, v in values.items()})
+    check_hparams(hp)
+    return hp
+
+
+@pytree_dataclass
+class DDPGParams:
+    """What acting needs: actor and critic params and the observation statistics."""
+
+    actor: Any
+    critic: Any
+    obs_rms: normalize.RunningMeanStd
+
+
+@pytree_dataclass
+class DDPGState:
+    """Everything one lane's training carries; a pytree (save with ``common.save_state``)."""
+
+    actor: Any
+    critic: Any
+    target_actor: Any
+    target_critic: Any
+    actor_opt: Any
+    critic_opt: Any
+    obs_rms: normalize.RunningMeanStd
+    buffer: replay.ReplayBuffer
+    env_state: Any
+    obs: jax.Array  # current raw observation
+    t: jax.Array  # step within the current episode (int32)
+    noise_state: Any
+    behaviour_actor: Any  # perturbed actor (param_noise) or None
+    key: jax.Array
+    env_steps: jax.Array  # int32
+    grad_steps: jax.Array  # int32
+    episode_return: jax.Array  # return of the running training episode
+    curve: jax.Array  # (n_evals,) float32, NaN until recorded
+    env_params: Any
+    hparams: DDPGHParams
+
+
+class TrainOutput(NamedTuple):
+    params: DDPGParams
+    curve: jax.Array  # (n_evals,) at Trainer.eval_steps
+    metrics: dict  # per cycle: critic_loss, actor_loss, episode_return (NaN if no episode ended), ...
+
+
+class Trainer(NamedTuple):
+    config: DDPGConfig
+    noise: NoiseProcess
+    eval_steps: Any  # numpy (n_evals,) env steps of the curve points
+    init: Any  # (key, env_params, hparams) -> DDPGState
+    train_chunk: Any  # (state, n_cycles) -> (state, metrics)
+    train: Any  # (key, env_params, hparams) -> TrainOutput
+    act: Any  # (DDPGParams, obs) -> action (deterministic)
+
+
+# --------------------------------------------------------------------------- networks
+
+def _inits(config):
+    if config.init == "glorot":
+        return glorot_uniform, zeros, uniform(DDPG_FINAL_INIT_SCALE), zeros
+    return fan_in_uniform, fan_in_uniform, uniform(DDPG_FINAL_INIT_SCALE), uniform(DDPG_FINAL_INIT_SCALE)
+
+
+def actor_init(key, config, obs_size, act_size):
+    hw, hb, fw, fb = _inits(config)
+    return mlp_init(key, (obs_size, *config.hidden, act_size), layer_norm=True, hidden_init=hw,
+                    hidden_bias_init=hb, final_init=fw, final_bias_init=fb)
+
+
+def actor_apply(config, params, obs):
+    return mlp_apply(params, obs, activation=jax.nn.relu, final_activation=jnp.tanh, ln_eps=config.ln_eps)
+
+
+def critic_init(key, config, obs_size, act_size):
+    """List of layer dicts like ``mlp_init``; layer ``critic_action_layer``'s input is (h, action)."""
+    hw, hb, fw, fb = _inits(config)
+    sizes = (obs_size, *config.hidden, 1)
+    keys = jax.random.split(key, 2 * (len(sizes) - 1))
+    layers = []
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        n_in = n_in + (act_size if i == config.critic_action_layer else 0)
+        last = i == len(sizes) - 2
+        w_init, b_init = (fw, fb) if last else (hw, hb)
+        layer = {"w": w_init(keys[2 * i], (n_in, n_out)), "b": b_init(keys[2 * i + 1], (n_out,), fan_in=n_in)}
+        if not last:
+            layer["ln_scale"] = jnp.ones((n_out,), jnp.float32)
+            layer["ln_bias"] = jnp.zeros((n_out,), jnp.float32)
+        layers.append(layer)
+    return layers
+
+
+def critic_apply(config, params, obs, action):
+    """Q(obs, action): (..., obs), (..., act) -> (...)."""
+    h = obs
+    for i, layer in enumerate(params):
+        if i == config.critic_action_layer:
+            h = jnp.concatenate([h, action], axis=-1)
+        h = h @ layer["w"] + layer["b"]
+        if i < len(params) - 1:
+            h = jax.nn.relu(layer_norm(h, layer["ln_scale"], layer["ln_bias"], config.ln_eps))
+    return h[..., 0]
+
+
+def _critic_l2_predicate(n_layers):
+    def pred(path, leaf):
+        return is_weight(path, leaf) and not (path and path[0] == n_layers - 1)
+
+    return pred
+
+
+# --------------------------------------------------------------------------- the trainer
+
+def _noise_process(config, env):
+    if isinstance(config.exploration, NoiseProcess):
+        if config.exploration.action_size != env.action_size:
+            raise ValueError(
+                f"{WHO}: exploration process has action_size {config.exploration.action_size}, "
+                f"the environment {env.action_size}"
+            )
+        return config.exploration
+    static = dict(config.noise_static)
+    if config.exploration in ("pink", "colored"):
+        static.setdefault("episode_length", env.episode_length)
+    if config.exploration == "gsde":
+        static.setdefault("feature_size", env.observation_size)
+    return exploration.make_noise(config.exploration, env.action_size, **static)
+
+
+def make_train(config: DDPGConfig, env) -> Trainer:
+    """The DDPG trainer of ``config`` on ``env`` (any ``lepjax.envs`` protocol object, not wrapped)."""
+    if not isinstance(config, DDPGConfig):
+        raise ValueError(f"{WHO}: config must be a DDPGConfig (make_config), got {type(config).__name__}")
+    common.check_env(env, WHO)
+    obs_size, act_size = int(env.observation_size), int(env.action_size)
+    noise = _noise_process(config, env)
+    use_param_noise = noise.name == "param_noise"
+    train_env = AutoReset(env)
+    n_critic_layers = len(config.hidden) + 1
+
+    def norm(rms, obs):
+        if not config.normalize_obs:
+            return obs
+        return normalize.normalize(rms, obs, clip=config.obs_clip, eps=0.0, min_var=normalize.DDPG_MIN_VAR)
+
+    def optimizers(hp):
+        actor_opt = adam(hp.actor_lr, eps_hat=True)
+        critic_opt = chain(add_l2(hp.critic_l2, _critic_l2_predicate(n_critic_layers)), adam(hp.critic_lr, eps_hat=True))
+        return actor_opt, critic_opt
+
+    def act(params: DDPGParams, obs):
+        return actor_apply(config, params.actor, norm(params.obs_rms, obs))
+
+    def init(key, env_params, hparams: DDPGHParams) -> DDPGState:
+        check_hparams(hparams)
+        k_actor, k_critic, k_env, k_noise, k_perturb, key = jax.random.split(key, 6)
+        actor = actor_init(k_actor, config, obs_size, act_size)
+        critic = critic_init(k_critic, config, obs_size, act_size)
+        actor_opt, critic_opt = optimizers(hparams)
+        obs, env_state = train_env.reset(k_env, env_params)
+        noise_state = noise.init(k_noise, hparams.noise)
+        behaviour = param_noise.perturb_params(k_perturb, actor, noise_state.stddev) if use_param_noise else None
+        return DDPGState(
+            actor=actor, critic=critic, target_actor=actor, target_critic=critic,
+            actor_opt=actor_opt.init(actor), critic_opt=critic_opt.init(critic),
+            obs_rms=normalize.init((obs_size,), normalize.DDPG_RMS_EPSILON),
+            buffer=replay.init(config.replay_capacity, obs_size, act_size),
+            env_state=env_state, obs=jnp.asarray(obs, jnp.float32), t=jnp.zeros((), jnp.int32),
+            noise_state=noise_state, behaviour_actor=behaviour, key=key,
+            env_steps=jnp.zeros((), jnp.int32), grad_steps=jnp.zeros((), jnp.int32),
+            episode_return=jnp.zeros((), jnp.float32),
+            curve=jnp.full((config.n_evals,), jnp.nan, jnp.float32),
+            env_params=env_params, hparams=hparams,
+        )
+
+    def env_step(s: DDPGState, _):
+        hp = s.hparams
+        key, k_noise, k_env, k_reset, k_perturb = jax.random.split(s.key, 5)
+        obs_n = norm(s.obs_rms, s.obs)
+        actor = s.behaviour_actor if use_param_noise else s.actor
+        eps, noise_state = noise.sample(k_noise, s.noise_state, obs_n, s.t, hp.noise)
+        action = jnp.clip(actor_apply(config, actor, obs_n) + eps, -1.0, 1.0)
+        obs2, env_state, reward, done, info = train_env.step(k_env, s.env_state, action, s.env_params)
+        terminated, truncated = common.env_flags(done, info)
+        next_obs = info["terminal_obs"]
+        buffer = replay.add(s.buffer, s.obs, action, reward, next_obs, terminated, truncated)
+        obs_rms = normalize.update(s.obs_rms, s.obs[None]) if config.normalize_obs else s.obs_rms
+        noise_state = common.tree_where(done, noise.reset(k_reset, noise_state, hp.noise), noise_state)
+        behaviour = s.behaviour_actor
+        if use_param_noise:
+            fresh = param_noise.perturb_params(k_perturb, s.actor, noise_state.stddev)
+            behaviour = common.tree_where(done, fresh, behaviour)
+        ep_ret = s.episode_return + reward
+        s = s.replace(
+            obs_rms=obs_rms, buffer=buffer, env_state=env_state, obs=jnp.asarray(obs2, jnp.float32),
+            t=jnp.where(done, 0, s.t + 1), noise_state=noise_state, behaviour_actor=behaviour, key=key,
+            env_steps=s.env_steps + 1, episode_return=jnp.where(done, 0.0, ep_ret),
+        )
+        return s, (jnp.where(done, ep_ret, 0.0), done)
+
+    def train_step(s: DDPGState, _):
+        hp = s.hparams
+        key, k_batch, k_adapt, k_adapt_batch = jax.random.split(s.key, 4)
+        noise_state = s.noise_state
+        if use_param_noise:
+            ab = replay.sample(k_adapt_batch, s.buffer, config.batch_size)
+            o = norm(s.obs_rms, ab.obs)
+            adaptive = param_noise.perturb_params(k_adapt, s.actor, noise_state.stddev)
+            dist = param_noise.action_distance(actor_apply(config, s.actor, o), actor_apply(config, adaptive, o))
+            due = (s.grad_steps % config.param_noise_interval == 0) & (s.buffer.size >= config.batch_size)
+            noise_state = common.tree_where(due, param_noise.adapt(noise_state, dist, hp.noise), noise_state)
+        b = replay.sample(k_batch, s.buffer, config.batch_size)
+        o, o2 = norm(s.obs_rms, b.obs), norm(s.obs_rms, b.next_obs)
+        q_next = critic_apply(config, s.target_critic, o2, actor_apply(config, s.target_actor, o2))
+        y = jax.lax.stop_gradient(b.reward + hp.gamma * (1.0 - b.terminated.astype(jnp.float32)) * q_next)
+
+        def critic_loss(cp):
+            return jnp.mean(jnp.square(critic_apply(config, cp, o, b.action) - y))
+
+        def actor_loss(ap):
+            return -jnp.mean(critic_apply(config, s.critic, o, actor_apply(config, ap, o)))
+
+        c_loss, c_grad = jax.value_and_grad(critic_loss)(s.critic)
+        a_loss, a_grad = jax.value_and_grad(actor_loss)(s.actor)
+        actor_opt, critic_opt = optimizers(hp)
+        a_upd, a_opt_state = actor_opt.update(a_grad, s.actor_opt, s.actor)
+        c_upd, c_opt_state = critic_opt.update(c_grad, s.critic_opt, s.critic)
+        actor = apply_updates(s.actor, a_upd)
+        critic = apply_updates(s.critic, c_upd)
+        s = s.replace(
+            actor=actor, critic=critic, actor_opt=a_opt_state, critic_opt=c_opt_state,
+            target_actor=common.soft_update(s.target_actor, actor, hp.tau),
+            target_critic=common.soft_update(s.target_critic, critic, hp.tau),
+            noise_state=noise_state, key=key, grad_steps=s.grad_steps + 1,
+        )
+        return s, (c_loss, a_loss)
+
+    def cycle(s: DDPGState, _):
+        s, (returns, dones) = jax.lax.scan(env_step, s, None, length=config.rollout_steps)
+        s, (c_loss, a_loss) = jax.lax.scan(train_step, s, None, length=config.train_steps)
+        n_done = jnp.sum(dones)
+        metrics = {
+            "critic_loss": jnp.mean(c_loss), "actor_loss": jnp.mean(a_loss),
+            "episode_return": jnp.where(n_done > 0, jnp.sum(returns) / jnp.maximum(n_done, 1), jnp.nan),
+            "episodes": n_done.astype(jnp.int32), "env_steps": s.env_steps,
+        }
+        if use_param_noise:
+            metrics["param_noise_stddev"] = s.noise_state.stddev
+        return s, metrics
+
+    def period(s: DDPGState, _):
+        s, metrics = jax.lax.scan(cycle, s, None, length=config.cycles_per_eval)
+        key, k_eval = jax.random.split(s.key)
+        params = DDPGParams(s.actor, s.critic, s.obs_rms)
+        ret = evaluate(env, lambda o: act(params, o), k_eval, s.env_params, config.eval_episodes)
+        idx = s.env_steps // config.eval_every - 1
+        s = s.replace(key=key, curve=s.curve.at[idx].set(ret, mode="drop"))
+        return s, (metrics, ret, s.env_steps)
+
+    def train_chunk(s: DDPGState, n_cycles: int):
+        """``n_cycles`` cycles (a multiple of ``config.cycles_per_eval``); metrics per cycle, plus
+        ``eval_return`` / ``eval_step`` per curve point reached. Steps past total_steps are trained but
+        not recorded in ``state.curve``."""
+        n = common.positive_int(WHO, "n_cycles", n_cycles)
+        if n % config.cycles_per_eval:
+            raise ValueError(
+                f"{WHO}: n_cycles {n} must be a multiple of cycles_per_eval {config.cycles_per_eval} "
+                f"(eval_every {config.eval_every} / rollout_steps {config.rollout_steps})"
+            )
+        s, (metrics, rets, steps) = jax.lax.scan(period, s, None, length=n // config.cycles_per_eval)
+        metrics = jax.tree.map(lambda x: x.reshape((n,) + x.shape[2:]), metrics)
+        metrics["eval_return"] = rets
+        metrics["eval_step"] = steps
+        return s, metrics
+
+    def train(key, env_params, hparams: DDPGHParams) -> TrainOutput:
+        s = init(key, env_params, hparams)
+        s, metrics = train_chunk(s, config.n_cycles)
+        return TrainOutput(DDPGParams(s.actor, s.critic, s.obs_rms), s.curve, metrics)
+
+    return Trainer(config, noise, common.eval_grid(config.total_steps, config.eval_every), init, train_chunk,
+                   train, act)
+
+
+def params_of(state: DDPGState) -> DDPGParams:
+    """The acting params of a (chunked-training) state."""
+    return DDPGParams(state.actor, state.critic, state.obs_rms)
+
+
+__all__ = ["DDPGConfig", "DDPGHParams", "DDPGParams", "DDPGState", "TrainOutput", "Trainer", "PRESETS",
+           "PRESET_NAMES", "make_config", "make_hparams", "make_train", "check_hparams", "params_of",
+           "actor_init", "actor_apply", "critic_init", "critic_apply"]

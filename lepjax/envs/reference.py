@@ -1,0 +1,62 @@
+"""The same control law on plain MuJoCo (C, float64), to check the MJX environment against it.
+
+``PlainArm(env)`` steps ``env.mj_model`` with tau = clip(ACTION_TORQUE_SCALE * a + g(q)), g(q) from
+MuJoCo's own gravity compensation (``body_gravcomp = 1`` on a twin model, ``qfrc_gravcomp``), five
+physics steps per action, and reads the tip force with ``mj_contactForce`` in the world frame.
+"""
+import mujoco
+import numpy as np
+
+from lepjax.envs import arm as A
+from lepjax.envs import kuka_constants as C
+
+
+class PlainArm:
+    def __init__(self, env):
+        self.model = env.mj_model
+        self.data = mujoco.MjData(self.model)
+        spec = mujoco.MjSpec.from_file(str(A.TABLE_XML if env.has_table else A.FREE_XML))
+        for body in spec.bodies:
+            body.gravcomp = 1.0
+        self._grav_model = spec.compile()
+        self._grav_data = mujoco.MjData(self._grav_model)
+        self.tip = self.model.geom("tip").id
+        self.ee = self.model.site("ee").id
+
+    def set_state(self, qpos, qvel):
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = qvel
+        mujoco.mj_forward(self.model, self.data)
+
+    def gravity(self, qpos):
+        self._grav_data.qpos[:] = qpos
+        mujoco.mj_forward(self._grav_model, self._grav_data)
+        return self._grav_data.qfrc_gravcomp.copy()
+
+    def torque(self, action):
+        tau = C.ACTION_TORQUE_SCALE * np.clip(action, -1, 1) + self.gravity(self.data.qpos)
+        return np.clip(tau, -C.TORQUE_LIMITS, C.TORQUE_LIMITS)
+
+    def step(self, action):
+        """One control step (CONTROL_SUBSTEPS physics steps); returns the last commanded torque."""
+        for _ in range(C.CONTROL_SUBSTEPS):
+            tau = self.torque(action)
+            self.data.ctrl[:] = tau
+            mujoco.mj_step(self.model, self.data)
+        return tau
+
+    def tip_force_world(self):
+        """Sum over tip contacts of the force the other geom exerts on the tip, world frame (3,) N."""
+        total = np.zeros(3)
+        f6 = np.zeros(6)
+        for i in range(self.data.ncon):
+            con = self.data.contact[i]
+            if self.tip not in (con.geom1, con.geom2):
+                continue
+            mujoco.mj_contactForce(self.model, self.data, i, f6)
+            world = con.frame.reshape(3, 3).T @ f6[:3]  # force of geom1 on geom2
+            total += world if con.geom2 == self.tip else -world
+        return total
+
+    def ee_position(self):
+        return self.data.site_xpos[self.ee].copy()

@@ -1,0 +1,121 @@
+"""Replay buffer: a preallocated ring of transitions, one per lane (vmap for many), O(1) add and sample.
+
+The buffer is a pytree of fixed-shape arrays, sized explicitly by ``capacity`` (Baselines DDPG
+``Memory(limit=int(1e6))``), so it lives inside a jitted / vmapped training loop. ``add`` writes one
+transition at ``pos`` and advances it modulo the capacity (the oldest entry is overwritten once
+full); ``sample`` draws indices uniformly with replacement from the filled entries ``[0, size)``.
+
+A transition stores ``terminated`` (a true terminal state: no bootstrapping) separately from
+``truncated`` (a time limit: the target still bootstraps from ``next_obs``). ``next_obs`` must be the
+true final observation of an ended episode (``info["terminal_obs"]`` of ``lepjax.envs.AutoReset``),
+not the first observation of the next one.
+
+Baselines' ``Memory.sample`` draws ``randint(0, nb_entries - 2)`` (never the newest entry, an
+off-by-one); here every filled entry has the same probability 1 / size.
+"""
+import operator
+
+import jax
+import jax.numpy as jnp
+
+from lepjax.pytree import pytree_dataclass
+
+
+@pytree_dataclass
+class ReplayBuffer:
+    """obs, next_obs: (C, obs_size) float32; action: (C, act_size) float32; reward: (C,) float32;
+    terminated, truncated: (C,) bool; pos: () int32, next slot to write; size: () int32, filled entries."""
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    next_obs: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    pos: jax.Array
+    size: jax.Array
+
+    @property
+    def capacity(self) -> int:
+        return self.obs.shape[-2]
+
+
+@pytree_dataclass
+class Transitions:
+    """A batch of transitions: obs, next_obs (B, obs_size); action (B, act_size); reward,
+    terminated, truncated (B,)."""
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    next_obs: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+
+
+def _positive_int(name, value):
+    if isinstance(value, bool):
+        raise ValueError(f"replay: {name} must be a positive int, got {value!r}")
+    try:
+        v = operator.index(value)
+    except TypeError:
+        raise ValueError(f"replay: {name} must be a positive int, got {value!r}") from None
+    if v < 1:
+        raise ValueError(f"replay: {name} must be a positive int, got {v}")
+    return v
+
+
+def init(capacity: int, obs_size: int, act_size: int) -> ReplayBuffer:
+    """An empty buffer of ``capacity`` transitions (all memory allocated now)."""
+    c = _positive_int("capacity", capacity)
+    o = _positive_int("obs_size", obs_size)
+    a = _positive_int("act_size", act_size)
+    f32 = jnp.float32
+    return ReplayBuffer(
+        obs=jnp.zeros((c, o), f32), action=jnp.zeros((c, a), f32), reward=jnp.zeros((c,), f32),
+        next_obs=jnp.zeros((c, o), f32), terminated=jnp.zeros((c,), bool), truncated=jnp.zeros((c,), bool),
+        pos=jnp.zeros((), jnp.int32), size=jnp.zeros((), jnp.int32),
+    )
+
+
+def add(buf: ReplayBuffer, obs, action, reward, next_obs, terminated, truncated=False) -> ReplayBuffer:
+    """``buf`` with one transition written at ``buf.pos`` (overwriting the oldest once full)."""
+    c = buf.capacity
+    obs = jnp.asarray(obs, jnp.float32)
+    action = jnp.asarray(action, jnp.float32)
+    next_obs = jnp.asarray(next_obs, jnp.float32)
+    if obs.shape != buf.obs.shape[-1:] or next_obs.shape != obs.shape or action.shape != buf.action.shape[-1:]:
+        raise ValueError(
+            f"replay.add: expected obs/next_obs {buf.obs.shape[-1:]} and action {buf.action.shape[-1:]} "
+            f"for one transition (vmap for lanes), got {obs.shape}, {next_obs.shape}, {action.shape}"
+        )
+    i = buf.pos
+    return ReplayBuffer(
+        obs=buf.obs.at[i].set(obs),
+        action=buf.action.at[i].set(action),
+        reward=buf.reward.at[i].set(jnp.asarray(reward, jnp.float32)),
+        next_obs=buf.next_obs.at[i].set(next_obs),
+        terminated=buf.terminated.at[i].set(jnp.asarray(terminated, bool)),
+        truncated=buf.truncated.at[i].set(jnp.asarray(truncated, bool)),
+        pos=(i + 1) % c,
+        size=jnp.minimum(buf.size + 1, c),
+    )
+
+
+def sample(key, buf: ReplayBuffer, batch: int) -> Transitions:
+    """``batch`` transitions drawn uniformly with replacement from the filled entries (O(batch)).
+
+    Raises ValueError if the buffer's capacity is smaller than ``batch``. On an empty buffer it
+    returns copies of slot 0 (zeros); callers start training only after enough steps.
+    """
+    b = _positive_int("batch", batch)
+    if buf.capacity < b:
+        raise ValueError(f"replay.sample: buffer capacity {buf.capacity} is smaller than the batch size {b}")
+    idx = jax.random.randint(key, (b,), 0, jnp.maximum(buf.size, 1))
+    return Transitions(
+        obs=buf.obs[idx], action=buf.action[idx], reward=buf.reward[idx], next_obs=buf.next_obs[idx],
+        terminated=buf.terminated[idx], truncated=buf.truncated[idx],
+    )
+
+
+__all__ = ["ReplayBuffer", "Transitions", "init", "add", "sample"]
