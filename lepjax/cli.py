@@ -32,7 +32,7 @@ def _demo(args):
         phys = np.asarray(jax.vmap(jax.vmap(lambda tr, p: physical_success(task, tr, p)[0]), in_axes=(0, None))(out, params))
         for i, name in enumerate(names):
             rows.append({"task": task, "mode": name, "score": score[i].tolist(), "physical_success": phys[i].tolist()})
-            print(f"{task:13s} {name:11s} {score[i].mean():10.3f} {threshold(task):9.2f} {phys[i].mean():8.0%}")
+            print(f"{task:13s} {name:11s} {score[i].mean():10.3f} {threshold(task):9.3f} {phys[i].mean():8.0%}")
         curves[task] = {k: np.asarray(out[k][0, 0]) for k in ("ee_pos", "force", "reward")}
         curves[task]["params"] = jax.tree.map(lambda x: np.asarray(x[0]), params)
         print(f"  ({task}: {time.time() - t0:.0f} s incl. compile)", flush=True)
