@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from lepjax.envs.base import concrete
+from lepjax.envs.wrappers import AutoReset
 from lepjax.io import atomic_write_bytes
 
 ENV_ATTRS = ("observation_size", "action_size", "episode_length")
@@ -30,6 +31,31 @@ def check_env(env, who: str) -> None:
     for name in ENV_METHODS:
         if not callable(getattr(env, name, None)):
             raise ValueError(f"{who}: the environment must have a method {name!r} (lepjax.envs protocol): {env!r}")
+
+
+class _Named:
+    """Delegating proxy that gives an environment the ``name`` attribute ``AutoReset`` reads (the
+    protocol does not require one)."""
+
+    def __init__(self, env):
+        self._env = env
+        self.name = type(env).__name__
+        for attr in ENV_ATTRS:
+            setattr(self, attr, getattr(env, attr))
+
+    def __getattr__(self, attr):
+        return getattr(self._env, attr)
+
+    def reset(self, key, params):
+        return self._env.reset(key, params)
+
+    def step(self, key, state, action, params):
+        return self._env.step(key, state, action, params)
+
+
+def auto_reset(env):
+    """``lepjax.envs.AutoReset(env)`` for any protocol environment (with or without a ``name``)."""
+    return AutoReset(env if hasattr(env, "name") else _Named(env))
 
 
 def env_flags(done, info):
@@ -146,10 +172,8 @@ def load_state(path, like):
         out = []
         for i, ref in enumerate(leaves):
             arr = data[f"leaf_{i:05d}"]
-            if _is_key(ref):
-                want_shape, want_dtype = jax.random.key_data(ref).shape, jax.random.key_data(ref).dtype
-            else:
-                want_shape, want_dtype = np.shape(ref), np.asarray(ref).dtype if not hasattr(ref, "dtype") else ref.dtype
+            want = jax.random.key_data(ref) if _is_key(ref) else ref
+            want_shape, want_dtype = np.shape(want), getattr(want, "dtype", np.asarray(want).dtype)
             if arr.shape != tuple(want_shape) or arr.dtype != want_dtype:
                 raise ValueError(
                     f"load_state: leaf {i} of {path} has shape {arr.shape} dtype {arr.dtype}, "
@@ -162,5 +186,5 @@ def load_state(path, like):
     return jax.tree_util.tree_unflatten(treedef, out)
 
 
-__all__ = ["check_env", "env_flags", "eval_grid", "save_state", "load_state", "state_to_arrays",
+__all__ = ["auto_reset", "check_env", "env_flags", "eval_grid", "save_state", "load_state", "state_to_arrays",
            "soft_update", "tree_where"]

@@ -54,7 +54,6 @@ import jax.numpy as jnp
 
 from lepjax import exploration, normalize, replay
 from lepjax.agents import common
-from lepjax.envs.wrappers import AutoReset
 from lepjax.evaluation import evaluate
 from lepjax.exploration import NOISE_NAMES, NoiseProcess, param_noise
 from lepjax.nn import BASELINES_LAYER_NORM_EPS, DDPG_FINAL_INIT_SCALE, fan_in_uniform, glorot_uniform, uniform, zeros
@@ -129,7 +128,9 @@ class DDPGConfig:
                 f"{WHO}: eval_every {self.eval_every} must be a multiple of rollout_steps {self.rollout_steps}"
             )
         if self.total_steps % self.eval_every:
-            raise ValueError(f"{WHO}: total_steps {self.total_steps} must be a multiple of eval_every {self.eval_every}")
+            raise ValueError(
+                f"{WHO}: total_steps {self.total_steps} must be a multiple of eval_every {self.eval_every}"
+            )
         if isinstance(self.exploration, str):
             if self.exploration not in NOISE_NAMES:
                 raise ValueError(
@@ -346,7 +347,7 @@ def make_train(config: DDPGConfig, env) -> Trainer:
     obs_size, act_size = int(env.observation_size), int(env.action_size)
     noise = _noise_process(config, env)
     use_param_noise = noise.name == "param_noise"
-    train_env = AutoReset(env)
+    train_env = common.auto_reset(env)
     n_critic_layers = len(config.hidden) + 1
 
     def norm(rms, obs):
@@ -356,7 +357,8 @@ def make_train(config: DDPGConfig, env) -> Trainer:
 
     def optimizers(hp):
         actor_opt = adam(hp.actor_lr, eps_hat=True)
-        critic_opt = chain(add_l2(hp.critic_l2, _critic_l2_predicate(n_critic_layers)), adam(hp.critic_lr, eps_hat=True))
+        l2 = add_l2(hp.critic_l2, _critic_l2_predicate(n_critic_layers))
+        critic_opt = chain(l2, adam(hp.critic_lr, eps_hat=True))
         return actor_opt, critic_opt
 
     def act(params: DDPGParams, obs):

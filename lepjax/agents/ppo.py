@@ -35,7 +35,6 @@ import jax.numpy as jnp
 
 from lepjax import normalize
 from lepjax.agents import common
-from lepjax.envs.wrappers import AutoReset
 from lepjax.evaluation import evaluate
 from lepjax.nn import PPO_HIDDEN_GAIN, PPO_POLICY_GAIN, PPO_VALUE_GAIN, orthogonal, zeros
 from lepjax.nn.mlp import mlp_apply, mlp_init
@@ -88,14 +87,17 @@ class PPOConfig:
             common.positive_float(WHO, name, getattr(self, name))
         if self.batch_size % self.n_minibatches:
             raise ValueError(
-                f"{WHO}: n_minibatches {self.n_minibatches} must divide the batch n_steps * num_envs = {self.batch_size}"
+                f"{WHO}: n_minibatches {self.n_minibatches} must divide the batch "
+                f"n_steps * num_envs = {self.batch_size}"
             )
         if self.eval_every % self.batch_size:
             raise ValueError(
                 f"{WHO}: eval_every {self.eval_every} must be a multiple of n_steps * num_envs = {self.batch_size}"
             )
         if self.total_steps % self.eval_every:
-            raise ValueError(f"{WHO}: total_steps {self.total_steps} must be a multiple of eval_every {self.eval_every}")
+            raise ValueError(
+                f"{WHO}: total_steps {self.total_steps} must be a multiple of eval_every {self.eval_every}"
+            )
 
     @property
     def batch_size(self) -> int:
@@ -246,7 +248,7 @@ def make_train(config: PPOConfig, env) -> Trainer:
     common.check_env(env, WHO)
     obs_size, act_size = int(env.observation_size), int(env.action_size)
     E = config.num_envs
-    train_env = AutoReset(env)
+    train_env = common.auto_reset(env)
     per_update = config.n_epochs * config.n_minibatches
 
     def norm(rms, obs):

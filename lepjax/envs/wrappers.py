@@ -14,8 +14,9 @@ class AutoReset:
 
     def __init__(self, env):
         self.env = env
-        for name in ("observation_size", "action_size", "episode_length", "name"):
+        for name in ("observation_size", "action_size", "episode_length"):
             setattr(self, name, getattr(env, name))
+        self.name = getattr(env, "name", type(env).__name__)
 
     def __getattr__(self, name):
         return getattr(self.env, name)
