@@ -6,29 +6,16 @@ env state), acting with the deterministic ``policy(obs) -> action`` (clipped to 
 protocol's range), and returns the mean undiscounted return. Rewards after a termination are not
 counted (``lepjax.envs.rollout``'s ``alive`` mask). Pure and single-lane: jit / vmap it.
 """
-import operator
-
 import jax
 import jax.numpy as jnp
 
 from lepjax.envs.rollout import rollout
-
-
-def check_episodes(n_episodes) -> int:
-    if isinstance(n_episodes, bool):
-        raise ValueError(f"evaluate: n_episodes must be a positive int, got {n_episodes!r}")
-    try:
-        n = operator.index(n_episodes)
-    except TypeError:
-        raise ValueError(f"evaluate: n_episodes must be a positive int, got {n_episodes!r}") from None
-    if n < 1:
-        raise ValueError(f"evaluate: n_episodes must be a positive int, got {n}")
-    return n
+from lepjax.validation import positive_int
 
 
 def episode_returns(env, policy, key, env_params, n_episodes: int) -> jax.Array:
     """(n_episodes,) float32 returns of noise-free episodes (episode i uses ``split(key, n)[i]``)."""
-    n = check_episodes(n_episodes)
+    n = positive_int("evaluate", "n_episodes", n_episodes)
 
     def pol(ps, obs, env_state, params, t):
         return jnp.clip(policy(obs), -1.0, 1.0), ps

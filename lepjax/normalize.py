@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax.envs.base import concrete
+from lepjax.validation import concrete
 from lepjax.pytree import pytree_dataclass
 
 PPO_RMS_EPSILON = 1e-4

@@ -13,12 +13,11 @@ not the first observation of the next one.
 Baselines' ``Memory.sample`` draws ``randint(0, nb_entries - 2)`` (never the newest entry, an
 off-by-one); here every filled entry has the same probability 1 / size.
 """
-import operator
-
 import jax
 import jax.numpy as jnp
 
 from lepjax.pytree import pytree_dataclass
+from lepjax.validation import positive_int
 
 
 @pytree_dataclass
@@ -53,23 +52,11 @@ class Transitions:
     truncated: jax.Array
 
 
-def _positive_int(name, value):
-    if isinstance(value, bool):
-        raise ValueError(f"replay: {name} must be a positive int, got {value!r}")
-    try:
-        v = operator.index(value)
-    except TypeError:
-        raise ValueError(f"replay: {name} must be a positive int, got {value!r}") from None
-    if v < 1:
-        raise ValueError(f"replay: {name} must be a positive int, got {v}")
-    return v
-
-
 def init(capacity: int, obs_size: int, act_size: int) -> ReplayBuffer:
     """An empty buffer of ``capacity`` transitions (all memory allocated now)."""
-    c = _positive_int("capacity", capacity)
-    o = _positive_int("obs_size", obs_size)
-    a = _positive_int("act_size", act_size)
+    c = positive_int("replay", "capacity", capacity)
+    o = positive_int("replay", "obs_size", obs_size)
+    a = positive_int("replay", "act_size", act_size)
     f32 = jnp.float32
     return ReplayBuffer(
         obs=jnp.zeros((c, o), f32), action=jnp.zeros((c, a), f32), reward=jnp.zeros((c,), f32),
@@ -108,7 +95,7 @@ def sample(key, buf: ReplayBuffer, batch: int) -> Transitions:
     Raises ValueError if the buffer's capacity is smaller than ``batch``. On an empty buffer it
     returns copies of slot 0 (zeros); callers start training only after enough steps.
     """
-    b = _positive_int("batch", batch)
+    b = positive_int("replay", "batch", batch)
     if buf.capacity < b:
         raise ValueError(f"replay.sample: buffer capacity {buf.capacity} is smaller than the batch size {b}")
     idx = jax.random.randint(key, (b,), 0, jnp.maximum(buf.size, 1))

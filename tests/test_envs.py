@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lepjax.envs import AutoReset, TaskParams, make, physical_success, rollout, threshold
+from lepjax.envs import AutoReset, make, physical_success, rollout, threshold
 from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
 from lepjax.envs.pointmass import pointmass_expert

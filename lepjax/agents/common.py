@@ -5,13 +5,12 @@ evaluation grid, one protocol-level environment step, and TrainState checkpoints
 import io
 import math
 import numbers
-import operator
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax.envs.base import concrete
+from lepjax.validation import concrete, positive_int  # noqa: F401  (positive_int re-exported)
 from lepjax.envs.wrappers import AutoReset
 from lepjax.io import atomic_write_bytes
 
@@ -71,18 +70,6 @@ def env_flags(done, info):
     else:
         truncated = done & ~terminated
     return terminated, truncated
-
-
-def positive_int(who: str, name: str, value) -> int:
-    if isinstance(value, bool):
-        raise ValueError(f"{who}: {name} must be a positive int, got {value!r}")
-    try:
-        v = operator.index(value)
-    except TypeError:
-        raise ValueError(f"{who}: {name} must be a positive int, got {value!r}") from None
-    if v < 1:
-        raise ValueError(f"{who}: {name} must be a positive int, got {v}")
-    return v
 
 
 def positive_float(who: str, name: str, value, *, allow_zero=False) -> float:

@@ -9,7 +9,6 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from lepjax.envs import kuka_constants as C
 
 ROBOT_DIR = Path(os.environ.get("LEPJAX_ROBOT_DIR", Path(__file__).resolve().parents[2] / "robots" / "kuka_lwr"))
 FREE_XML = ROBOT_DIR / "lwr4p.xml"

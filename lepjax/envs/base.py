@@ -14,6 +14,8 @@ from typing import Any, Protocol, runtime_checkable
 import jax
 import numpy as np
 
+from lepjax.validation import concrete  # noqa: F401  (re-exported)
+
 
 @runtime_checkable
 class Environment(Protocol):
@@ -39,13 +41,3 @@ def check_action(action, action_size: int, env_name: str) -> None:
     value = concrete(action)
     if value is not None and not np.all(np.isfinite(value)):
         raise ValueError(f"{env_name}: action contains non-finite values: {value}")
-
-
-def concrete(x):
-    """``x`` as a numpy array if it is a concrete (non-traced) value, else None."""
-    if isinstance(x, jax.core.Tracer):
-        return None
-    try:
-        return np.asarray(x)
-    except Exception:  # abstract values of any kind
-        return None

@@ -7,7 +7,6 @@ with g(q) recomputed every physics step (as the KUKA controller adds it on board
 """
 import jax
 import jax.numpy as jnp
-import numpy as np
 from mujoco import mjx
 
 from lepjax.envs import arm as A

@@ -9,22 +9,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from lepjax.validation import concrete
+
 
 class GradientTransformation(NamedTuple):
     """``init(params) -> state``; ``update(updates, state, params=None) -> (updates, new_state)``."""
 
     init: Callable[[Any], Any]
     update: Callable[..., tuple]
-
-
-def concrete(x):
-    """``x`` as a numpy array when it is a concrete value, None when it is traced (jit / vmap / grad)."""
-    if isinstance(x, jax.core.Tracer):
-        return None
-    try:
-        return np.asarray(x)
-    except Exception:  # abstract values of any kind
-        return None
 
 
 def check_scalar(value, name, who, *, positive):
