@@ -40,7 +40,8 @@ Choices (all from Baselines unless marked):
   * Exploration: any ``lepjax.exploration`` process (by name, or a ``NoiseProcess`` object, e.g. LEP):
     ``noise, state = process.sample(key, state, obs_normalised, t, hparams.noise)``, action
     ``clip(mu(s) + noise, -1, 1)``; ``reset`` at every episode start; never annealed. The process sees
-    the *normalised, clipped* observation and the step t within the episode. ``param_noise`` acts with
+    the *normalised, clipped* observation (the raw one if ``process.obs_input == "raw"``, as for LEP)
+    and the step t within the episode. ``param_noise`` acts with
     a copy of the actor perturbed at each episode start (``perturb_params`` with the current stddev)
     and adapts the stddev every ``param_noise_interval`` (50) gradient steps on a replay batch, once
     the replay holds a batch (Baselines ``adapt_param_noise``).
@@ -391,7 +392,10 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         key, k_noise, k_env, k_reset, k_perturb = jax.random.split(s.key, 5)
         obs_n = norm(s.obs_rms, s.obs)
         actor = s.behaviour_actor if use_param_noise else s.actor
-        eps, noise_state = noise.sample(k_noise, s.noise_state, obs_n, s.t, hp.noise)
+        # a process with ``obs_input == "raw"`` (LEP: it normalises with its own training statistics)
+        # gets the raw observation; all others the agent's normalised, clipped one.
+        noise_obs = s.obs if getattr(noise, "obs_input", "normalized") == "raw" else obs_n
+        eps, noise_state = noise.sample(k_noise, s.noise_state, noise_obs, s.t, hp.noise)
         action = jnp.clip(actor_apply(config, actor, obs_n) + eps, -1.0, 1.0)
         obs2, env_state, reward, done, info = train_env.step(k_env, s.env_state, action, s.env_params)
         terminated, truncated = common.env_flags(done, info)
