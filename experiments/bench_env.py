@@ -11,6 +11,11 @@ Lines per (task, B):
         compensation, no reward, no kinematics refresh. env/bare = overhead of our env layer.
   C     plain MuJoCo (``mujoco.rollout``, one thread per core, persistent pool), open-loop random
         torques (it cannot recompute gravity compensation each step). MJX/C compares env against it.
+  bare and C run by default with gravity switched off in the model (``--baseline-gravity zero``):
+  that stands in for the env's gravity compensation, so all three lines see the same kind of motion
+  (with gravity on and no compensation the arm falls onto its limits / the table and the constraint
+  solver works harder than in the env). TASK:contact (tasks with the table) starts every env with
+  the tip resting on the table instead of 0.17 m above it.
 Reported: control steps/s = B * steps / time (median of ``--repeats``), physics steps/s (x5), compile s
 (``jit(...).lower().compile()`` wall time; a persistent-cache hit is flagged, its time is a load).
 
@@ -19,8 +24,12 @@ fresh compilation caches: the flag explicitly =true against lepjax's default (=f
 
     python experiments/bench_env.py                                   # CPU, B = 1 .. 1024
     python experiments/bench_env.py --full --out bench_gpu.json       # B = 1 .. 65536
+    python experiments/bench_env.py --fusion-only                     # the fusion-emitter check
+    python experiments/bench_env.py --render a.json b.json            # tables of saved results
+The GPU command (compiles in threads, largest batches first, time budgets) is in BENCHMARKS.md.
 """
 import argparse
+import copy
 import datetime
 import json
 import os
@@ -89,12 +98,12 @@ jax.monitoring.register_event_listener(_listen)
 
 def _time_calls(call, n_chunks, repeats):
     """Median wall time of ``repeats`` calls ``call(n_chunks, i)`` (each blocked until ready)."""
-    times = []
+    times, out = [], None
     for i in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(call(n_chunks, i))
+        out = jax.block_until_ready(call(n_chunks, i))
         times.append(time.perf_counter() - t0)
-    return statistics.median(times), times
+    return statistics.median(times), times, out
 
 
 def _calibrate(call, chunk, args):
@@ -132,9 +141,27 @@ def env_program(env, batch, chunk):
     return jax.jit(run)
 
 
-def bare_program(env, batch, chunk):
+_MODELS = {}
+
+
+def baseline_models(env, gravity):
+    """(mj_model, mjx_model) for the bare-MJX and C lines. gravity="zero": the env's model with
+    gravity switched off, so that open-loop random torques move the arm as the env's gravity-
+    compensated arm moves (same limit hits and table contacts; the same dynamics cost, since
+    MuJoCo computes the bias forces either way). gravity="on": the env's model unchanged (the arm
+    falls onto its joint limits / the table, so the solver works harder than in the env)."""
+    if gravity == "on":
+        return env.mj_model, env.mjx_model
+    if env.task not in _MODELS:
+        m = copy.deepcopy(env.mj_model)
+        m.opt.gravity[:] = 0.0
+        _MODELS[env.task] = (m, mjx.put_model(m))
+    return _MODELS[env.task]
+
+
+def bare_program(env, batch, chunk, gravity="zero"):
     """jit(data, key, n_chunks) -> data: 5 * chunk ``mjx.step`` per chunk, ctrl = random torques."""
-    m = env.mjx_model
+    m = baseline_models(env, gravity)[1]
     scale = jnp.asarray(C.ACTION_TORQUE_SCALE, jnp.float32)
     step = jax.vmap(lambda d, u: mjx.step(m, d.replace(ctrl=u)))
 
@@ -204,7 +231,7 @@ class Job:
             self.key = jax.random.PRNGKey(1)
             self.inputs = (states, params)
         else:
-            self.fn = bare_program(env, batch, chunk)
+            self.fn = bare_program(env, batch, chunk, args.baseline_gravity)
             self.key = jax.random.PRNGKey(2)
             self.inputs = (states.data,)
         self.compiled = None
@@ -229,12 +256,11 @@ class Job:
     def run(self):
         args = self.args
         n_chunks, _ = _calibrate(self.call, args.chunk, args)
-        med, times = _time_calls(self.call, n_chunks, args.repeats)
+        med, times, out = _time_calls(self.call, n_chunks, args.repeats)
         steps = n_chunks * args.chunk
         total = self.batch * steps
         r = {"ctrl_steps": steps, "lower_s": self.lower_s, "compile_s": self.compile_s,
              "cache_hit": self.cache_hit, "times_s": times, "ctrl_sps": total / med, "phys_sps": total * SUB / med}
-        out = self.call(n_chunks, 0)
         if self.kind == "env":
             qpos = out[0].data.qpos
             r.update(contact_frac=float(out[2]) / total, mean_reward=float(out[1]) / total)
@@ -254,19 +280,21 @@ def bench_env(env, batch, args, start="home"):
 
 def bench_c(env, batch, args, nthread, start="home"):
     """mujoco.rollout, open-loop random torques, one MjData per thread, persistent thread pool."""
-    m = env.mj_model
+    m = baseline_models(env, args.baseline_gravity)[0]
     datas = [mujoco.MjData(m) for _ in range(nthread)]
     rng = np.random.default_rng(0)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     d0 = mujoco.MjData(m)
     nstate = mujoco.mj_stateSize(m, spec)
-    x0 = np.empty((batch, nstate))
+    nx = min(batch, 1024)  # distinct start states, tiled to the batch
+    x0 = np.empty((nx, nstate))
     qc = contact_qpos(env) if start == "contact" else None
-    for b in range(batch):
+    for b in range(nx):
         mujoco.mj_resetData(m, d0)
         d0.qpos[:] = qc if qc is not None else C.HOME_QPOS + rng.uniform(-C.START_NOISE, C.START_NOISE, C.N_JOINTS)
         mujoco.mj_forward(m, d0)
         mujoco.mj_getState(m, d0, x0[b], spec)
+    x0 = np.ascontiguousarray(np.tile(x0, (-(-batch // nx), 1))[:batch])
     cap = max(SUB, args.c_max_elems // batch)  # state output: batch x nstep x nstate doubles
 
     def make_call(nstep):
@@ -302,10 +330,36 @@ def bench_c(env, batch, args, nthread, start="home"):
 
 # -- fusion-emitter subprocesses (CPU) -----------------------------------------------------------------
 def fusion_child(args):
-    env = make("reach")
-    r = bench_env(env, 64, args)
-    r["xla_flags"] = os.environ.get("XLA_FLAGS", "")
-    Path(args.child_out).write_text(json.dumps(r))
+    """reach, B = 64, stage by stage; the partial result is written after each stage (a parent's
+    timeout then still tells how far it got)."""
+    env, batch = make("reach"), 64
+    r = {"xla_flags": os.environ.get("XLA_FLAGS", ""), "batch": batch}
+    out = Path(args.child_out)
+
+    def stage(name, t0):
+        r[name] = time.perf_counter() - t0
+        out.write_text(json.dumps(r))
+        print(f"  [{r['xla_flags']}] {name}: {r[name]:.1f} s", flush=True)
+
+    t0 = time.perf_counter()
+    job = Job(env, "reach", "home", batch, "env", init_states(env, batch, "home"), args)
+    stage("init_s", t0)
+    t0 = time.perf_counter()
+    job.lower()
+    stage("lower_s", t0)
+    t0 = time.perf_counter()
+    job.compile()
+    stage("compile_s", t0)
+    t0 = time.perf_counter()
+    jax.block_until_ready(job.call(1, 0))
+    stage("first_chunk_s", t0)
+    r["first_chunk_ctrl_sps"] = batch * args.chunk / r["first_chunk_s"]
+    if r["first_chunk_s"] < 10.0:  # fast enough to time properly
+        r.update(job.run())
+    else:
+        r["ctrl_sps"] = r["first_chunk_ctrl_sps"]
+        r["timed_from"] = "first chunk only (slow)"
+    out.write_text(json.dumps(r))
 
 
 def fusion_experiment(args):
@@ -325,12 +379,14 @@ def fusion_experiment(args):
             t0 = time.perf_counter()
             try:
                 subprocess.run(cmd, env=env, check=True, timeout=args.fusion_timeout)
-                r = json.loads(outf.read_text())
             except subprocess.TimeoutExpired:
                 print(f"  fusion {label}: timed out after {args.fusion_timeout:.0f} s", flush=True)
-                res[label] = {"timed_out_s": args.fusion_timeout, "xla_flags": flags}
-                continue
+            r = json.loads(outf.read_text()) if outf.exists() else {"xla_flags": flags}
             r["wall_s"] = time.perf_counter() - t0
+            if "ctrl_sps" not in r:
+                r["timed_out_s"] = args.fusion_timeout
+                res[label] = r
+                continue
         res[label] = r
         print(f"  fusion {label}: {r['ctrl_sps']:.0f} ctrl steps/s, compile {r['compile_s']:.1f} s "
               f"(XLA_FLAGS={r['xla_flags']!r})", flush=True)
@@ -382,6 +438,26 @@ def markdown(results):
     return "\n".join(lines)
 
 
+def render(files):
+    for f in files:
+        d = json.loads(Path(f).read_text())
+        m = d["meta"]
+        print(f"{f}: {m['device_kind']} ({m['backend']}), jax {m['jax']}, mujoco {m['mujoco']}, "
+              f"{m['cpu_count']} CPUs, C baseline {m['c_nthread']} threads, {m['date']}")
+        order = {}
+        for r in d["results"]:
+            order.setdefault(r["task"], len(order))
+        print(markdown(sorted(d["results"], key=lambda r: (order[r["task"]], r["batch"]))))
+        fu = d.get("fusion")
+        if fu:
+            for k in ("default_false", "emitters_true"):
+                v = fu[k]
+                print(f"fusion {k}: " + (f"{v['ctrl_sps']:.0f} ctrl steps/s, lower {v['lower_s']:.1f} s, "
+                                         f"compile {v['compile_s']:.1f} s, wall {v['wall_s']:.0f} s"
+                                         if "ctrl_sps" in v else f"timed out after {v['timed_out_s']} s: {v}"))
+        print()
+
+
 def parse_spec(spec):
     task, _, start = spec.partition(":")
     start = start or "home"
@@ -410,22 +486,34 @@ def main(argv=None):
                     help="batches for the bare-MJX line (default: all; empty: none)")
     ap.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
                     help="plain MuJoCo C line (mujoco.rollout)")
+    ap.add_argument("--baseline-gravity", choices=["zero", "on"], default="zero",
+                    help="bare-MJX and C lines: zero gravity (stands in for the env's gravity compensation)"
+                         " or the env's gravity with no compensation")
     ap.add_argument("--c-max-elems", type=int, default=4_000_000, help="cap on B x physics steps per C call")
     ap.add_argument("--nthread", type=int, default=os.cpu_count(), help="C baseline threads")
     ap.add_argument("--compile-workers", type=int, default=1,
                     help=">1: compile all programs up front, the first alone, the rest in this many threads")
+    ap.add_argument("--compile-budget-s", type=float, default=None,
+                    help="with --compile-workers > 1: start no compile after this many seconds of compiling")
+    ap.add_argument("--largest-first", action="store_true",
+                    help="compile and run the largest batches first (a time budget then cuts the small ones)")
     ap.add_argument("--fusion", action=argparse.BooleanOptionalAction, default=None,
                     help="fusion-emitter experiment (default: on CPU only)")
+    ap.add_argument("--fusion-only", action="store_true", help="run only the fusion-emitter experiment")
     ap.add_argument("--fusion-steps", type=int, default=50)
     ap.add_argument("--fusion-timeout", type=float, default=280.0)
     ap.add_argument("--time-budget-s", type=float, default=None,
                     help="skip the remaining runs once this much wall time has passed")
     ap.add_argument("--out", type=str, default=None, help="JSON file")
+    ap.add_argument("--render", nargs="+", default=None, metavar="JSON",
+                    help="print the Markdown tables of saved result files and exit")
     ap.add_argument("--_fusion-child", dest="child_out", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
     if args.child_out:
         return fusion_child(args)
+    if args.render:
+        return render(args.render)
 
     batches = args.batches or (FULL_BATCHES if args.full else DEFAULT_BATCHES)
     bare_batches = batches if args.bare_batches is None else args.bare_batches
@@ -439,7 +527,7 @@ def main(argv=None):
         "backend": jax.default_backend(), "device_kind": dev.device_kind, "n_devices": jax.device_count(),
         "cpu_count": os.cpu_count(), "c_nthread": args.nthread, "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "cache_dir": os.environ.get("LEPJAX_CACHE_DIR"), "argv": sys.argv[1:],
-        "compile_workers": args.compile_workers, "stripped_fusion_flag": STRIPPED_FLAG,
+        "compile_workers": args.compile_workers, "baseline_gravity": args.baseline_gravity, "stripped_fusion_flag": STRIPPED_FLAG,
         "solver": {"iterations": int(env0.mj_model.opt.iterations),
                    "ls_iterations": int(env0.mj_model.opt.ls_iterations)},
     }
@@ -465,11 +553,13 @@ def main(argv=None):
 
     # initial states: once per spec at its largest batch, kept on the host, sliced per batch
     cells = []  # (spec, task, start, batch)
-    for spec, task, start in specs:
+    for spec, task, start in ([] if args.fusion_only else specs):
         bs = args.contact_batches if (start == "contact" and args.contact_batches) else batches
         cells += [(spec, task, start, b) for b in bs]
+    if args.largest_first:  # stable: tasks stay in the given order within a batch size
+        cells.sort(key=lambda c: -c[3])
     host_init = {}
-    for spec, task, start in specs:
+    for spec, task, start in ([] if args.fusion_only else specs):
         bmax = max(c[3] for c in cells if c[0] == spec)
         t0 = time.perf_counter()
         host_init[spec] = init_states(make(task), bmax, start)
@@ -490,12 +580,22 @@ def main(argv=None):
                 j.lower()
                 all_jobs.append(j)
         t1 = time.perf_counter()
+        print(f"lowered {len(all_jobs)} programs in {t1 - t0:.0f} s", flush=True)
         all_jobs[0].compile()
+        print(f"compiled {all_jobs[0].spec} B={all_jobs[0].batch} {all_jobs[0].kind} alone in "
+              f"{all_jobs[0].compile_s:.1f} s", flush=True)
+
+        def compile_in_budget(j):
+            if args.compile_budget_s and time.perf_counter() - t1 > args.compile_budget_s:
+                return None  # left uncompiled: its cell is skipped (or runs without it)
+            return j.compile()
+
         with ThreadPoolExecutor(args.compile_workers) as pool:
-            list(pool.map(lambda j: j.compile(), all_jobs[1:]))
+            done = list(pool.map(compile_in_budget, all_jobs[1:]))
         meta["lower_all_s"], meta["compile_all_s"] = t1 - t0, time.perf_counter() - t1
-        print(f"lowered {len(all_jobs)} programs in {meta['lower_all_s']:.0f} s, compiled them in "
-              f"{meta['compile_all_s']:.0f} s ({args.compile_workers} threads; the first alone)", flush=True)
+        meta["n_programs"], meta["n_uncompiled"] = len(all_jobs), sum(d is None for d in done)
+        print(f"compiled {len(all_jobs) - meta['n_uncompiled']} of {len(all_jobs)} programs in "
+              f"{meta['compile_all_s']:.0f} s ({args.compile_workers} threads after the first)", flush=True)
 
     for cell in cells:
         spec, task, start, batch = cell
@@ -506,7 +606,13 @@ def main(argv=None):
         env = make(task)
         r = {"task": spec, "batch": batch, "start": start}
         t0 = time.perf_counter()
-        jobs = pending.pop(cell, None) or make_jobs(cell)
+        if cell in pending:  # compiled up front; skip what the compile budget left out
+            jobs = [j for j in pending.pop(cell) if j.compiled is not None]
+            if not jobs or jobs[0].kind != "env":
+                print(f"not compiled in budget: skip {spec} B={batch}", flush=True)
+                continue
+        else:
+            jobs = make_jobs(cell)
         for job in jobs:
             if job.compiled is None:
                 job.lower()
@@ -533,7 +639,7 @@ def main(argv=None):
         mj_rollout.shutdown_persistent_pool()
 
     extra = {}
-    do_fusion = args.fusion if args.fusion is not None else jax.default_backend() == "cpu"
+    do_fusion = args.fusion_only or (args.fusion if args.fusion is not None else jax.default_backend() == "cpu")
     if do_fusion:
         print("fusion-emitter experiment (reach, B=64):", flush=True)
         extra["fusion"] = fusion_experiment(args)
@@ -541,7 +647,8 @@ def main(argv=None):
     print()
     print(f"device: {meta['device_kind']} ({meta['backend']}), jax {meta['jax']}, mujoco {meta['mujoco']}, "
           f"{meta['cpu_count']} CPUs; C baseline {args.nthread} threads")
-    print(markdown(results))
+    order = {spec: i for i, (spec, _, _) in enumerate(specs)}
+    print(markdown(sorted(results, key=lambda r: (order[r["task"]], r["batch"]))))
     if "speed_ratio_false_over_true" in extra.get("fusion", {}):
         f = extra["fusion"]
         print(f"\nfusion emitters (reach, B=64): false {f['default_false']['ctrl_sps']:.0f} vs true "

@@ -2,14 +2,25 @@
 
 * ``--xla_cpu_use_fusion_emitters=false``: on XLA:CPU the fusion emitters make vmapped ``mjx.step``
   100-700x slower and double compile time (SPEC.md section 8, measured again in BENCHMARKS.md).
-  It only takes effect if set before jax creates its CPU backend, hence this module.
+  It only takes effect if set before jax creates its CPU backend, hence this module. jaxlib >= 0.11
+  no longer knows the flag (it aborts on it: seen with jax 0.11.2 on the GPU machines), so it is only
+  added for older jaxlib.
 * float32 matmuls at full precision: RL is known to break under TF32 on GPUs (SPEC.md section 4).
 * ``LEPJAX_CACHE_DIR`` (optional): a persistent compilation cache; tests and benchmarks set it.
 """
 import os
+from importlib import metadata
+
+
+def _jaxlib_version() -> tuple:
+    try:
+        return tuple(int(p) for p in metadata.version("jaxlib").split(".")[:2])
+    except (metadata.PackageNotFoundError, ValueError):
+        return (0, 0)
+
 
 _CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
-if _CPU_FLAG.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+if _jaxlib_version() < (0, 11) and _CPU_FLAG.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _CPU_FLAG).strip()
 
 import jax  # noqa: E402
