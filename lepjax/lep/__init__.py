@@ -12,10 +12,8 @@
 
 Observation contract: the LEP normalises its input with its own stored mean/std (from its training
 data), so it must be fed RAW observations. ``make_lep_noise`` returns a process with
-``obs_input == "raw"``. DDPG (``lepjax/agents/ddpg.py`` env_step) currently passes the *normalised,
-clipped* observation to every process; until it honours ``obs_input`` (pass ``s.obs`` when
-``getattr(noise, "obs_input", "normalized") == "raw"``), use LEP with ``normalize_obs=False`` or the
-samples are conditioned on the wrong inputs.
+``obs_input == "raw"``, and DDPG passes such processes its raw observation (other processes get the
+agent's normalised, clipped one).
 """
 from lepjax.lep.dataset import TrajectoryDataset, concat, from_rollouts, load, random_windows, sample_windows
 from lepjax.lep.io import LEPModel, check_compatible, load_lep, save_lep
