@@ -1,0 +1,422 @@
+"""Training throughput of DDPG and PPO (env steps/s, gradient updates included) against the number of lanes.
+
+For every agent and lane count L it builds the programs a real run uses,
+
+    init   = jit(vmap(trainer.init))
+    chunk  = jit(vmap(partial(trainer.train_chunk, n_cycles=K)), donate_argnums=0)
+    evalp  = jit(vmap(noise-free evaluation of the lane's current policy))   (for the subtraction)
+
+compiles them (``.lower().compile()``), then per (agent, L): init once, one warm-up chunk, ``--repeats``
+timed chunks (median), and the evaluation program alone. On a GPU (``--procs``, default one process
+per case) every case is lowered and compiled in its own process at the same time (tracing MJX takes
+tens of seconds and holds the GIL), and after all have compiled the timed runs go one at a time, in
+case order (largest L first), so no two timings overlap and no compilation runs beside them.
+A chunk is K cycles and ends with one ``eval_episodes``-episode evaluation (``eval_every`` = the chunk),
+so the evaluation is timed separately and subtracted:
+
+    train env-steps/s   = L * chunk_steps / (t_chunk - t_eval)          (env steps + gradient steps)
+    incl-eval env-steps/s = L * chunk_steps / t_chunk                    (what the timed chunk did)
+    1M-step lane time   = 1e6 * (t_chunk - t_eval) / chunk_steps + (1e6 / 51200) * t_eval * 10 / E
+                          (the default grid: one 10-episode evaluation every 51_200 steps; E = the
+                          timed evaluation's episodes, 10 on GPU, 1 on CPU, scaled linearly)
+    300 x 1M extrapolation = ceil(300 / L) sequential batches of L lanes x the 1M-step lane time.
+
+DDPG: ``baselines`` preset (64-64, 100 env steps + 50 gradient steps per cycle, batch 64) with
+Gaussian noise sigma 0.2 (``--ddpg-noise``); adaptive parameter noise (Baselines' default, it costs an
+extra perturbed actor and an adaptation batch every gradient step) at ``--param-noise-lanes``.
+PPO: ``baselines`` preset (2048 steps, 10 epochs x 32 minibatches per update, one env per lane).
+Replay capacity ``--replay`` (Baselines: 1e6; it sets memory, not speed: add and sample are O(1)).
+
+Reported per row: env-steps/s total and per lane, compile seconds (per program; a persistent-cache
+hit is flagged), state bytes (the vmapped train state, analytic), device memory in use after init
+and the process' peak so far (``jax.devices()[0].memory_stats()``, GPU only), and the extrapolation.
+
+    python experiments/bench_train.py                       # CPU: L = 1 2 4 8
+    python experiments/bench_train.py --gpu --out $OUT/bench_train_gpu.json   # L = 1 8 32 128 300
+"""
+import argparse
+import functools
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+os.environ.setdefault("LEPJAX_CACHE_DIR", str(REPO / ".jax_cache"))
+if str(REPO) not in sys.path:  # the device copy of the repo has lepjax uninstalled
+    sys.path.insert(0, str(REPO))
+
+import lepjax  # noqa: E402,F401  (sets XLA_FLAGS and float32 matmul precision before jax is used)
+
+
+def _strip_removed_cpu_flag():
+    """jaxlib >= 0.11's XLA aborts on the unknown --xla_cpu_use_fusion_emitters that lepjax/_config.py
+    appends unconditionally; drop it before the first backend starts (as experiments/bench_env.py does)."""
+    from importlib.metadata import version
+    try:
+        major, minor = (int(x) for x in version("jaxlib").split(".")[:2])
+    except Exception:
+        return False
+    flags = os.environ.get("XLA_FLAGS", "")
+    if (major, minor) < (0, 11) or "xla_cpu_use_fusion_emitters" not in flags:
+        return False
+    os.environ["XLA_FLAGS"] = " ".join(f for f in flags.split() if "xla_cpu_use_fusion_emitters" not in f)
+    return True
+
+
+STRIPPED_FLAG = _strip_removed_cpu_flag()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from lepjax import envs  # noqa: E402
+from lepjax.agents import ddpg, ppo  # noqa: E402
+from lepjax.evaluation import evaluate  # noqa: E402
+from lepjax.io import atomic_write_text, run_metadata  # noqa: E402
+
+CPU_LANES = [1, 2, 4, 8]
+GPU_LANES = [1, 8, 32, 128, 300]
+TARGET_LANES, TARGET_STEPS, TARGET_S = 300, 1_000_000, 15 * 60
+DEFAULT_GRID = 51_200  # ddpg/ppo default eval_every
+
+_EVENTS = {"hits": 0, "misses": 0}
+
+
+def _listen(event, **_):
+    if event == "/jax/compilation_cache/cache_hits":
+        _EVENTS["hits"] += 1
+    elif event == "/jax/compilation_cache/cache_misses":
+        _EVENTS["misses"] += 1
+
+
+jax.monitoring.register_event_listener(_listen)
+
+
+def _broadcast(tree, n):
+    return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x)), tree)
+
+
+def _tree_bytes(tree):
+    return int(sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(tree)))
+
+
+def _mem():
+    try:
+        st = jax.devices()[0].memory_stats()
+    except Exception:
+        st = None
+    if not st:
+        return None, None
+    return st.get("bytes_in_use"), st.get("peak_bytes_in_use")
+
+
+class Case:
+    """One (agent, noise, L) measurement: its programs and, after ``run``, its row."""
+
+    def __init__(self, agent, noise, lanes, env, args):
+        self.agent, self.noise, self.lanes, self.env = agent, noise, lanes, env
+        if agent == "ddpg":
+            k = args.ddpg_cycles
+            self.chunk_steps = k * 100
+            cfg = ddpg.make_config("baselines", exploration=noise, replay_capacity=args.replay,
+                                   total_steps=self.chunk_steps, eval_every=self.chunk_steps,
+                                   eval_episodes=args.eval_episodes)
+            hp = ddpg.make_hparams(cfg, noise={"sigma": args.ddpg_sigma} if noise in ("gaussian", "ou") else None)
+            self.params_of = ddpg.params_of
+            mod = ddpg
+        else:
+            k = args.ppo_cycles
+            self.chunk_steps = k * 2048
+            cfg = ppo.make_config("baselines", total_steps=self.chunk_steps, eval_every=self.chunk_steps,
+                                  eval_episodes=args.eval_episodes)
+            hp = ppo.make_hparams(cfg)
+            self.params_of = ppo.params_of
+            mod = ppo
+        self.config, self.n_cycles = cfg, k
+        tr = mod.make_train(cfg, env)
+        self.trainer = tr
+        self.keys = jax.random.split(jax.random.key(args.seed), lanes)
+        self.eval_keys = jax.random.split(jax.random.key(args.seed + 1), lanes)
+        self.env_params = jax.vmap(env.sample_params)(jax.random.split(jax.random.key(args.seed + 2), lanes))
+        self.hps = _broadcast(hp, lanes)
+        self.init_j = jax.jit(jax.vmap(tr.init))
+        self.chunk_j = jax.jit(jax.vmap(functools.partial(tr.train_chunk, n_cycles=k)), donate_argnums=0)
+        E = cfg.eval_episodes
+        params_of = self.params_of
+
+        def eval_one(s, key):
+            p = params_of(s)
+            return evaluate(env, lambda o: tr.act(p, o), key, s.env_params, E)
+
+        self.eval_j = jax.jit(jax.vmap(eval_one))
+        self.name = f"{agent}" + (f":{noise}" if agent == "ddpg" else "") + f" L={lanes}"
+        self.compiled = {}
+        self.compile_s = {}
+        self.cache_hit = {}
+
+    def lower(self):
+        shape = jax.eval_shape(self.init_j, self.keys, self.env_params, self.hps)
+        self.state_bytes = _tree_bytes(shape)
+        self.lowered = {
+            "init": self.init_j.lower(self.keys, self.env_params, self.hps),
+            "chunk": self.chunk_j.lower(shape),
+            "eval": self.eval_j.lower(shape, self.eval_keys),
+        }
+
+    def compile_one(self, what):
+        t0 = time.perf_counter()
+        self.compiled[what] = self.lowered[what].compile()
+        self.compile_s[what] = time.perf_counter() - t0
+        return self.name, what, self.compile_s[what]
+
+    def run(self, repeats):
+        init, chunk, ev = self.compiled["init"], self.compiled["chunk"], self.compiled["eval"]
+        s = jax.block_until_ready(init(self.keys, self.env_params, self.hps))
+        mem_after_init, _ = _mem()
+        t0 = time.perf_counter()
+        s, m = chunk(s)
+        jax.block_until_ready(s)
+        t_first = time.perf_counter() - t0
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            s, m = chunk(s)
+            jax.block_until_ready(s)
+            times.append(time.perf_counter() - t0)
+        etimes = []
+        for _ in range(max(1, repeats)):
+            t0 = time.perf_counter()
+            jax.block_until_ready(ev(s, self.eval_keys))
+            etimes.append(time.perf_counter() - t0)
+        in_use, peak = _mem()
+        finite = bool(np.all(np.isfinite(np.asarray(m["critic_loss" if self.agent == "ddpg" else "vf_loss"]))))
+        del s, m
+        t_chunk, t_eval = statistics.median(times), statistics.median(etimes)
+        # the subtraction is only meaningful when the evaluation is a small part of the chunk (timing
+        # noise); otherwise the train rate falls back to the incl.-eval rate (an underestimate)
+        unreliable = t_chunk - t_eval < 0.25 * t_chunk
+        t_train = t_chunk if unreliable else t_chunk - t_eval
+        L, n = self.lanes, self.chunk_steps
+        lane_1m = TARGET_STEPS * t_train / n + (TARGET_STEPS / DEFAULT_GRID) * t_eval * (10 / self.config.eval_episodes)
+        batches = math.ceil(TARGET_LANES / L)
+        return {
+            "agent": self.agent, "noise": self.noise if self.agent == "ddpg" else None, "lanes": L,
+            "chunk_steps_per_lane": n, "n_cycles": self.n_cycles,
+            "grad_steps_per_lane": (self.n_cycles * self.config.train_steps if self.agent == "ddpg"
+                                    else self.n_cycles * self.config.n_epochs * self.config.n_minibatches),
+            "eval_episodes": self.config.eval_episodes,
+            "t_first_chunk_s": t_first, "t_chunk_s": t_chunk, "t_chunk_all_s": times, "t_eval_s": t_eval,
+            "train_steps_per_s": L * n / t_train, "train_steps_per_s_per_lane": n / t_train,
+            "incl_eval_steps_per_s": L * n / t_chunk, "eval_subtraction_unreliable": bool(unreliable),
+            "compile_s": dict(self.compile_s), "compile_cache_hits": dict(self.cache_hit),
+            "state_bytes": self.state_bytes, "mem_after_init_bytes": mem_after_init,
+            "mem_in_use_bytes": in_use, "peak_mem_bytes_so_far": peak,
+            "lane_1M_steps_s": lane_1m,
+            "extrap_300x1M_s": batches * lane_1m, "extrap_batches": batches,
+            "meets_15min": bool(batches * lane_1m < TARGET_S) if self.agent == "ddpg" else None,
+            "losses_finite": finite,
+        }
+
+
+def _fmt_rate(x):
+    return f"{x / 1e3:,.1f} k" if x >= 1e3 else f"{x:,.0f}"
+
+
+def markdown(rows, device):
+    lines = [f"Device: {device}", "",
+             "| agent | lanes | env-steps/s (train) | per lane | incl. eval | chunk s | eval s | compile s (chunk) | "
+             "state MiB | peak GiB | 1M-step lane | 300 x 1M (extrap.) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        name = r["agent"] + (f" ({r['noise']})" if r["noise"] else "")
+        peak = f"{r['peak_mem_bytes_so_far'] / 2**30:.2f}" if r["peak_mem_bytes_so_far"] else "-"
+        hit = " (cache)" if r["compile_cache_hits"].get("chunk") else ""
+        star = "*" if r.get("eval_subtraction_unreliable") else ""
+        lines.append(
+            f"| {name} | {r['lanes']} | {_fmt_rate(r['train_steps_per_s'])}{star} | {_fmt_rate(r['train_steps_per_s_per_lane'])} "
+            f"| {_fmt_rate(r['incl_eval_steps_per_s'])} | {r['t_chunk_s']:.2f} | {r['t_eval_s']:.3f} "
+            f"| {r['compile_s'].get('chunk', float('nan')):.0f}{hit} | {r['state_bytes'] / 2**20:,.1f} | {peak} "
+            f"| {r['lane_1M_steps_s'] / 60:.1f} min | {r['extrap_300x1M_s'] / 60:.1f} min ({r['extrap_batches']}x) |")
+    if any(r.get("eval_subtraction_unreliable") for r in rows):
+        lines.append("")
+        lines.append("\\* evaluation >= 75 % of the timed chunk: train rate = incl.-eval rate (lower bound)")
+    return "\n".join(lines)
+
+
+def _specs(args, lanes, ppo_lanes, pn_lanes):
+    """(agent, noise, L) in run order: largest L first (the 300-lane target first), DDPG then PPO."""
+    out = []
+    for L in sorted(set(lanes) | set(ppo_lanes) | set(pn_lanes), reverse=True):
+        if "ddpg" in args.agents and L in lanes:
+            out.append(("ddpg", args.ddpg_noise, L))
+        if "ddpg" in args.agents and L in pn_lanes:
+            out.append(("ddpg", "param_noise", L))
+        if "ppo" in args.agents and L in ppo_lanes:
+            out.append(("ppo", None, L))
+    return out
+
+
+def _compile_case(c):
+    c.lower()
+    before = _EVENTS["hits"]
+    for w in ("chunk", "init", "eval"):
+        b = _EVENTS["hits"]
+        c.compile_one(w)
+        c.cache_hit[w] = _EVENTS["hits"] > b
+    return _EVENTS["hits"] > before
+
+
+def _wait_for(pred, timeout, poll=0.5):
+    t0 = time.time()
+    while not pred():
+        if timeout is not None and time.time() - t0 > timeout:
+            return False
+        time.sleep(poll)
+    return True
+
+
+def _child(args, specs, env):
+    """One case in its own process: lower + compile now, then (after every case has compiled, or the
+    barrier timed out) wait for the previous case's turn to end, run, write the row."""
+    i, d = args._child, Path(args._dir)
+    agent, noise, L = specs[i]
+    c = Case(agent, noise, L, env, args)
+    t0 = time.perf_counter()
+    _compile_case(c)
+    c.lower_compile_s = time.perf_counter() - t0
+    print(f"  [{i}] compiled {c.name}: lower+compile {c.lower_compile_s:.1f} s "
+          f"(chunk {c.compile_s['chunk']:.1f}, init {c.compile_s['init']:.1f}, eval {c.compile_s['eval']:.1f})",
+          flush=True)
+    (d / f"ready_{i}").touch()
+    _wait_for(lambda: len(list(d.glob("ready_*"))) >= len(specs), args.barrier_s)
+    if i > 0:
+        _wait_for(lambda: (d / f"done_{i - 1}").exists(), None)
+    row = c.run(args.repeats)
+    row["lower_compile_s"] = c.lower_compile_s
+    atomic_write_text(d / f"row_{i}.json", json.dumps(row))
+    print(f"  [{i}] {c.name}: {row['train_steps_per_s']:,.0f} env-steps/s ({row['train_steps_per_s_per_lane']:,.0f}/lane), "
+          f"chunk {row['t_chunk_s']:.2f} s, eval {row['t_eval_s']:.3f} s, first {row['t_first_chunk_s']:.2f} s, "
+          f"300x1M ~ {row['extrap_300x1M_s'] / 60:.1f} min", flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--gpu", action="store_true", help=f"default lanes {GPU_LANES} (CPU: {CPU_LANES})")
+    ap.add_argument("--lanes", type=int, nargs="+", default=None)
+    ap.add_argument("--agents", nargs="+", default=["ddpg", "ppo"], choices=["ddpg", "ppo"])
+    ap.add_argument("--ppo-lanes", type=int, nargs="*", default=None, help="PPO lane counts (default: --lanes)")
+    ap.add_argument("--env", default="reach", choices=["reach", "pointmass"])
+    ap.add_argument("--ddpg-noise", default="gaussian")
+    ap.add_argument("--ddpg-sigma", type=float, default=0.2)
+    ap.add_argument("--param-noise-lanes", type=int, nargs="*", default=None,
+                    help="lane counts for DDPG with adaptive parameter noise (default: the largest L)")
+    ap.add_argument("--ddpg-cycles", type=int, default=None, help="DDPG cycles (100 env steps) per chunk "
+                    "(default 20 GPU, 10 CPU)")
+    ap.add_argument("--ppo-cycles", type=int, default=1, help="PPO updates (2048 env steps) per chunk")
+    ap.add_argument("--replay", type=int, default=None, help="DDPG replay capacity (default 1e6 GPU, 1e5 CPU)")
+    ap.add_argument("--eval-episodes", type=int, default=None, help="per chunk (default 10 GPU, 1 CPU; the "
+                    "1M-step extrapolation scales the timed evaluation to 10 episodes every 51_200 steps)")
+    ap.add_argument("--repeats", type=int, default=None, help="timed chunks after the warm-up (default 1 GPU, 2 CPU)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--procs", type=int, default=None, help="cases lowered + compiled in parallel processes "
+                    "(default: GPU all cases, CPU 1 = in-process, sequential); runs are always one at a time")
+    ap.add_argument("--barrier-s", type=float, default=400.0, help="max wait for all cases to compile")
+    ap.add_argument("--time-budget-s", type=float, default=None, help="kill what is still pending after this")
+    ap.add_argument("--out", default=None, help="JSON (written after every row)")
+    ap.add_argument("--_child", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--_dir", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    lanes = args.lanes or (GPU_LANES if args.gpu else CPU_LANES)
+    args.ddpg_cycles = args.ddpg_cycles or (20 if args.gpu else 10)
+    args.replay = args.replay or (1_000_000 if args.gpu else 100_000)
+    args.eval_episodes = args.eval_episodes or (10 if args.gpu else 1)
+    args.repeats = args.repeats or (1 if args.gpu else 2)
+    pn_lanes = [max(lanes)] if args.param_noise_lanes is None else args.param_noise_lanes
+    ppo_lanes = lanes if args.ppo_lanes is None else args.ppo_lanes
+    specs = _specs(args, lanes, ppo_lanes, pn_lanes)
+    env = envs.make(args.env)
+    if args._child is not None:
+        return _child(args, specs, env)
+
+    procs = args.procs if args.procs is not None else (len(specs) if args.gpu else 1)
+    device = f"{jax.devices()[0].platform}: {jax.devices()[0].device_kind}"
+    print(f"[bench_train] {device}; jax {jax.__version__}; {len(specs)} cases {specs}; procs {procs}; "
+          f"stripped removed XLA flag: {STRIPPED_FLAG}", flush=True)
+    meta = run_metadata({k: v for k, v in vars(args).items() if not k.startswith("_")})
+    meta.update(device_full=device, stripped_xla_flag=STRIPPED_FLAG, procs=procs, cpu_count=os.cpu_count(),
+                xla_flags=os.environ.get("XLA_FLAGS", ""), argv=sys.argv[1:] if argv is None else argv)
+    rows, skipped = [], []
+
+    def write(final=False):
+        if not args.out:
+            return
+        doc = {"meta": meta, "rows": rows, "skipped": skipped}
+        if final:
+            doc["markdown"] = markdown(rows, device)
+        atomic_write_text(args.out, json.dumps(doc, indent=1))
+
+    def over_budget():
+        return args.time_budget_s is not None and time.perf_counter() - t_start > args.time_budget_s
+
+    if procs <= 1:
+        for agent, noise, L in specs:
+            if over_budget():
+                skipped.append([agent, noise, L])
+                print(f"[bench_train] time budget spent: skipping {agent} {noise} L={L}", flush=True)
+                continue
+            c = Case(agent, noise, L, env, args)
+            t0 = time.perf_counter()
+            _compile_case(c)
+            lc = time.perf_counter() - t0
+            print(f"  compiled {c.name}: lower+compile {lc:.1f} s (chunk {c.compile_s['chunk']:.1f}, init "
+                  f"{c.compile_s['init']:.1f}, eval {c.compile_s['eval']:.1f}; cache hits {c.cache_hit})", flush=True)
+            row = c.run(args.repeats)
+            row["lower_compile_s"] = lc
+            rows.append(row)
+            print(f"  {c.name}: {row['train_steps_per_s']:,.0f} env-steps/s ({row['train_steps_per_s_per_lane']:,.0f}/lane), "
+                  f"chunk {row['t_chunk_s']:.2f} s, eval {row['t_eval_s']:.3f} s, first {row['t_first_chunk_s']:.2f} s, "
+                  f"300x1M ~ {row['extrap_300x1M_s'] / 60:.1f} min", flush=True)
+            write()
+    else:
+        import subprocess
+        import tempfile
+        d = Path(tempfile.mkdtemp(prefix="bench_train_"))
+        base = [sys.executable, str(Path(__file__).resolve())] + (sys.argv[1:] if argv is None else list(argv))
+        children = {}
+        for i in range(len(specs)):
+            children[i] = subprocess.Popen(base + ["--_child", str(i), "--_dir", str(d)])
+        pending = set(children)
+        while pending:
+            for i in sorted(pending):
+                if children[i].poll() is not None:
+                    pending.discard(i)
+                    (d / f"done_{i}").touch()
+                    f = d / f"row_{i}.json"
+                    if f.exists():
+                        rows.append(json.loads(f.read_text()))
+                        write()
+                    else:
+                        skipped.append(list(specs[i]) + [f"exit {children[i].returncode}"])
+            if pending and over_budget():
+                for i in sorted(pending):
+                    children[i].kill()
+                    children[i].wait()
+                    skipped.append(list(specs[i]) + ["time budget"])
+                    (d / f"done_{i}").touch()
+                print(f"[bench_train] time budget spent: killed {sorted(pending)}", flush=True)
+                pending = set()
+            time.sleep(0.5)
+    rows.sort(key=lambda r: (r["agent"], r["noise"] or "", r["lanes"]))
+    md = markdown(rows, device)
+    print(md, flush=True)
+    write(final=True)
+    print(f"[bench_train] done in {time.perf_counter() - t_start:.1f} s", flush=True)
+
+
+if __name__ == "__main__":
+    main()
