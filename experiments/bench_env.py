@@ -50,23 +50,6 @@ if str(REPO) not in sys.path:  # the device copy of the repo has lepjax uninstal
 import lepjax  # noqa: E402,F401  (sets XLA_FLAGS before jax is used)
 
 
-def _strip_removed_cpu_flag():
-    """XLA in jaxlib >= 0.11 no longer knows --xla_cpu_use_fusion_emitters and aborts at backend start
-    ("Unknown flag in XLA_FLAGS"); lepjax appends it unconditionally. Drop it there (XLA reads
-    XLA_FLAGS when the first backend starts, which has not happened yet)."""
-    from importlib.metadata import version
-    try:
-        major, minor = (int(x) for x in version("jaxlib").split(".")[:2])
-    except Exception:
-        return False
-    flags = os.environ.get("XLA_FLAGS", "")
-    if (major, minor) < (0, 11) or "xla_cpu_use_fusion_emitters" not in flags:
-        return False
-    os.environ["XLA_FLAGS"] = " ".join(f for f in flags.split() if "xla_cpu_use_fusion_emitters" not in f)
-    return True
-
-
-STRIPPED_FLAG = _strip_removed_cpu_flag()
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import mujoco  # noqa: E402
@@ -527,7 +510,7 @@ def main(argv=None):
         "backend": jax.default_backend(), "device_kind": dev.device_kind, "n_devices": jax.device_count(),
         "cpu_count": os.cpu_count(), "c_nthread": args.nthread, "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "cache_dir": os.environ.get("LEPJAX_CACHE_DIR"), "argv": sys.argv[1:],
-        "compile_workers": args.compile_workers, "baseline_gravity": args.baseline_gravity, "stripped_fusion_flag": STRIPPED_FLAG,
+        "compile_workers": args.compile_workers, "baseline_gravity": args.baseline_gravity,
         "solver": {"iterations": int(env0.mj_model.opt.iterations),
                    "ls_iterations": int(env0.mj_model.opt.ls_iterations)},
     }

@@ -52,22 +52,6 @@ if str(REPO) not in sys.path:  # the device copy of the repo has lepjax uninstal
 import lepjax  # noqa: E402,F401  (sets XLA_FLAGS and float32 matmul precision before jax is used)
 
 
-def _strip_removed_cpu_flag():
-    """jaxlib >= 0.11's XLA aborts on the unknown --xla_cpu_use_fusion_emitters that lepjax/_config.py
-    appends unconditionally; drop it before the first backend starts (as experiments/bench_env.py does)."""
-    from importlib.metadata import version
-    try:
-        major, minor = (int(x) for x in version("jaxlib").split(".")[:2])
-    except Exception:
-        return False
-    flags = os.environ.get("XLA_FLAGS", "")
-    if (major, minor) < (0, 11) or "xla_cpu_use_fusion_emitters" not in flags:
-        return False
-    os.environ["XLA_FLAGS"] = " ".join(f for f in flags.split() if "xla_cpu_use_fusion_emitters" not in f)
-    return True
-
-
-STRIPPED_FLAG = _strip_removed_cpu_flag()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -345,10 +329,9 @@ def main(argv=None):
 
     procs = args.procs if args.procs is not None else (len(specs) if args.gpu else 1)
     device = f"{jax.devices()[0].platform}: {jax.devices()[0].device_kind}"
-    print(f"[bench_train] {device}; jax {jax.__version__}; {len(specs)} cases {specs}; procs {procs}; "
-          f"stripped removed XLA flag: {STRIPPED_FLAG}", flush=True)
+    print(f"[bench_train] {device}; jax {jax.__version__}; {len(specs)} cases {specs}; procs {procs}", flush=True)
     meta = run_metadata({k: v for k, v in vars(args).items() if not k.startswith("_")})
-    meta.update(device_full=device, stripped_xla_flag=STRIPPED_FLAG, procs=procs, cpu_count=os.cpu_count(),
+    meta.update(device_full=device, procs=procs, cpu_count=os.cpu_count(),
                 xla_flags=os.environ.get("XLA_FLAGS", ""), argv=sys.argv[1:] if argv is None else argv)
     rows, skipped = [], []
 

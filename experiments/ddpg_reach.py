@@ -45,22 +45,6 @@ if str(REPO) not in sys.path:  # the device copy of the repo has lepjax uninstal
 import lepjax  # noqa: E402,F401  (sets XLA_FLAGS and float32 matmul precision before jax is used)
 
 
-def _strip_removed_cpu_flag():
-    """jaxlib >= 0.11's XLA aborts on the unknown --xla_cpu_use_fusion_emitters that lepjax/_config.py
-    appends unconditionally; drop it before the first backend starts (as experiments/bench_env.py does)."""
-    from importlib.metadata import version
-    try:
-        major, minor = (int(x) for x in version("jaxlib").split(".")[:2])
-    except Exception:
-        return False
-    flags = os.environ.get("XLA_FLAGS", "")
-    if (major, minor) < (0, 11) or "xla_cpu_use_fusion_emitters" not in flags:
-        return False
-    os.environ["XLA_FLAGS"] = " ".join(f for f in flags.split() if "xla_cpu_use_fusion_emitters" not in f)
-    return True
-
-
-STRIPPED_FLAG = _strip_removed_cpu_flag()
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -318,7 +302,7 @@ def main(argv=None):
         "ddpg_config": {k: (str(v) if k == "exploration" else v) for k, v in vars(cfg).items()},
         "threshold": thr, "episode_length": env.episode_length, "settings": settings, "lanes": lanes,
         "instances": _tree_to_list(inst_params), "device": device, "compile_s": compile_s,
-        "state_bytes": state_bytes, "stripped_xla_flag": STRIPPED_FLAG,
+        "state_bytes": state_bytes,
     }
     t_run = time.time()
     state = jax.block_until_ready(init_c(keys, env_params, hps))
