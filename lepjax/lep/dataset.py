@@ -19,13 +19,14 @@ trajectory is ever trained on.
 import dataclasses
 import io
 import json
-import operator
+
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from lepjax.io import atomic_write_bytes, run_metadata
+from lepjax.validation import positive_int
 
 FORMAT = "lepjax.lep.dataset/1"
 
@@ -34,18 +35,6 @@ def _origin():
     """git commit, versions and time of the code that built a dataset (``lepjax.io.run_metadata``)."""
     meta = run_metadata({})
     return {k: meta[k] for k in ("git_commit", "lepjax", "jax", "time_utc")}
-
-
-def _pos_int(name, value):
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a positive int, got {value!r}")
-    try:
-        v = operator.index(value)
-    except TypeError:
-        raise ValueError(f"{name} must be a positive int, got {value!r}") from None
-    if v < 1:
-        raise ValueError(f"{name} must be a positive int, got {v}")
-    return v
 
 
 def _jsonable(d, who):
@@ -111,7 +100,7 @@ class TrajectoryDataset:
 
     def num_windows(self, h: int) -> int:
         """Number of valid length-h windows (trajectory, start) pairs."""
-        h = _pos_int("h", h)
+        h = positive_int("windows", "h", h)
         return int(np.maximum(self.lengths - h + 1, 0).sum())
 
     def __repr__(self):
@@ -252,7 +241,7 @@ _sample_windows_jit = jax.jit(sample_windows, static_argnums=(4, 5))
 def random_windows(key, dataset: TrajectoryDataset, h: int, n: int, *, return_index: bool = False):
     """n random length-h windows of ``dataset`` (see ``sample_windows``): (states (n,h,obs), actions
     (n,h,act)) as jax arrays, plus (traj index (n,), start (n,)) if ``return_index``."""
-    h, n = _pos_int("h", h), _pos_int("n", n)
+    h, n = positive_int("windows", "h", h), positive_int("windows", "n", n)
     if dataset.num_windows(h) == 0:
         raise ValueError(f"random_windows: no trajectory of {dataset!r} has {h} valid steps")
     s, a, i, k = _sample_windows_jit(key, *dataset.jax_arrays(), h, n)

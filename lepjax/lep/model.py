@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from lepjax.nn import glorot_uniform, lstm_cell, lstm_init, lstm_initial_state, lstm_unroll
+from lepjax.validation import positive_int
 
 DEFAULT_HIDDEN = 128
 """LSTM units (ours; SPEC.md section 5: one layer of 128-256 units)."""
@@ -43,12 +44,6 @@ NORM_STD_FLOOR = 1e-2
 INPUT_CLIP = 10.0
 """Normalised inputs are clipped to +-INPUT_CLIP (out-of-distribution states at deployment)."""
 LOG_2PI = math.log(2.0 * math.pi)
-
-
-def _pos_int(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-        raise ValueError(f"LEPConfig: {name} must be a positive int, got {v!r}")
-    return int(v)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,7 +60,7 @@ class LEPConfig:
 
     def __post_init__(self):
         for name in ("obs_size", "act_size", "h", "hidden"):
-            object.__setattr__(self, name, _pos_int(name, getattr(self, name)))
+            object.__setattr__(self, name, positive_int("LEPConfig", name, getattr(self, name)))
         lo, hi = float(self.log_std_min), float(self.log_std_max)
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise ValueError(f"LEPConfig: need finite log_std_min < log_std_max, got {lo}, {hi}")
