@@ -95,7 +95,10 @@ def normalize(rms: RunningMeanStd, x, *, clip=None, eps=VECNORMALIZE_EPS, min_va
         c = concrete(clip)
         if c is not None and not (np.all(np.isfinite(c)) and np.all(c > 0)):
             raise ValueError(f"normalize: clip must be positive and finite, got {clip!r}")
-    out = (jnp.asarray(x, jnp.float32) - rms.mean) / std(rms, eps=eps, min_var=min_var)
+    # an explicit rsqrt (not a division by sqrt): XLA rewrites one into the other in some programs
+    # and not in others (1 ulp apart), which made lane-sharded runs differ from one-device runs.
+    inv_std = jax.lax.rsqrt(jnp.maximum(rms.var, min_var) + eps)
+    out = (jnp.asarray(x, jnp.float32) - rms.mean) * inv_std
     return out if clip is None else jnp.clip(out, -clip, clip)
 
 
