@@ -13,8 +13,8 @@ TORQUE_LIMITS = np.array([176.0, 176.0, 100.0, 100.0, 100.0, 38.0, 38.0])  # N m
 VELOCITY_LIMITS = np.deg2rad([110.0, 110.0, 128.0, 128.0, 204.0, 184.0, 184.0])  # rad/s, KUKA
 JOINT_LIMITS = np.deg2rad([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 170.0])  # +- rad, KUKA
 # Action -> torque: tau = ACTION_TORQUE_SCALE * a + g(q), a in [-1, 1]^7 (spec section 1).
-# ours: a fifth of the torque limits. The scripted solutions need at most ~40 % of it
-# (README "Thresholds" table); a larger scale only makes random exploration violent.
+# ours: a fifth of the torque limits. With the joint friction of the MJCF (b = scale / v_max,
+# robots/kuka_lwr/README.md "Joint friction") a saturated action settles near the velocity limits.
 ACTION_TORQUE_FRACTION = 0.2
 ACTION_TORQUE_SCALE = ACTION_TORQUE_FRACTION * TORQUE_LIMITS
 

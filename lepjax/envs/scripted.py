@@ -15,8 +15,12 @@ from lepjax.envs import kuka_constants as C
 from lepjax.pytree import pytree_dataclass
 
 # Controller gains (ours; tuned on these tasks; the paper used no scripted controllers).
-KP_POS, KD_POS = 300.0, 35.0  # N/m, N s/m
-MAX_FORCE_CMD = 40.0  # N, clamp of the Cartesian PD force
+KP_POS, KD_POS = 600.0, 10.0  # N/m, N s/m (the joints' viscous friction adds most of the damping)
+MAX_FORCE_CMD = 60.0  # N, clamp of the Cartesian PD force
+# Fraction of the MJCF joint viscous friction fed forward (tau += c b qd, with qd of the control step).
+# 1.0 made the reach controller worse (worst of 24 instances 0.615 vs 0.762 at 0.7, CPU 2026-12-13):
+# the action is held for 10 ms, so full compensation of a delayed velocity under-damps the wrist.
+DAMPING_COMPENSATION = 0.7
 KP_ORI, KD_ORI = 25.0, 2.5  # N m/rad, N m s/rad, tool-axis alignment
 KP_POST, KD_POST = 4.0, 1.5  # N m/rad, N m s/rad, null-space posture toward HOME_QPOS
 KI_FORCE = 15.0  # 1/s, force-loop integral gain (N of command per N s of error)
@@ -105,6 +109,8 @@ def make_scripted_policy(env):
     modes(env.task)
     arm = env.arm
     scale = jnp.asarray(C.ACTION_TORQUE_SCALE, jnp.float32)
+    # viscous joint friction of the MJCF (N m s/rad), compensated like the KUKA controller's friction model
+    damping = jnp.asarray(env.mj_model.dof_damping, jnp.float32)
     home = jnp.asarray(C.HOME_QPOS, jnp.float32)
     circle = env.task in ("circle", "circle_force")
     table = env.has_table
@@ -149,7 +155,7 @@ def make_scripted_policy(env):
         m = KP_ORI * jnp.cross(axis, down) - KD_ORI * (jr @ qd)
         j6 = jnp.concatenate([jp, jr], axis=0)
         null = jnp.eye(C.N_JOINTS) - jnp.linalg.pinv(j6) @ j6
-        tau = jp.T @ f + jr.T @ m + null.T @ (KP_POST * (home - d.qpos) - KD_POST * qd)
+        tau = jp.T @ f + jr.T @ m + null.T @ (KP_POST * (home - d.qpos) - KD_POST * qd) + DAMPING_COMPENSATION * damping * qd
         return jnp.clip(tau / scale, -1.0, 1.0), (integral, start)
 
     return (jnp.zeros(()), jnp.zeros(3)), policy

@@ -3,8 +3,11 @@
 Thresholds are on the *normalised* return, return / episode_length in [0, 1]. They were calibrated by
 ``experiments/calibrate_thresholds.py`` with the scripted controllers of ``lepjax.envs.scripted``
 (full solutions and every partial version on random instances) and lie strictly between the best
-partial score and the worst full score; the calibration table is in the README. Frozen on
-2026-12-13 before any algorithm was compared: do not retune them to a learning result.
+partial score and the worst full score; the calibration table is in the README. First frozen on
+2026-12-13; recalibrated the same day (before any algorithm was compared on the KUKA tasks) when the
+arm got joint viscous friction (robots/kuka_lwr/README.md "Joint friction"): the old arm reached 1.5x
+its velocity limits within 0.14 s under a constant action of 0.25, so DDPG's safety stops ended most
+episodes. Do not retune them to a learning result.
 """
 import jax
 import jax.numpy as jnp
@@ -13,7 +16,7 @@ from lepjax.envs import kuka_constants as C
 from lepjax.envs.tasks import circle_geometry
 
 # Normalised-return thresholds (README "Success thresholds" has the scores they sit between).
-THRESHOLDS = {"reach": 0.73, "force": 0.73, "circle": 0.73, "circle_force": 0.755}
+THRESHOLDS = {"reach": 0.73, "force": 0.77, "circle": 0.70, "circle_force": 0.76}
 
 # Physical success criteria (ours, following spec section 3): over the evaluation window,
 POS_TOL = 0.02  # m, mean EE error to the goal / the circle

@@ -24,31 +24,31 @@
     <body name="base" childclass="lwr">
       <geom name="base_geom" type="cylinder" size="0.07 0.055" pos="0 0 0.055" rgba="0.3 0.3 0.3 1"/>
       <body name="link1" pos="0 0 0.11">
-        <joint name="j1" axis="0 0 1" range="-2.96706 2.96706" damping="1.0" armature="0.3"/>
+        <joint name="j1" axis="0 0 1" range="-2.96706 2.96706" damping="18.3" armature="0.3"/>
         <inertial pos="0 0 0.1" mass="2.35" diaginertia="0.00995 0.00995 0.00423"/>
         <geom name="link1_geom" fromto="0 0 0.02 0 0 0.2" size="0.06"/>
         <body name="link2" pos="0 0 0.2">
-          <joint name="j2" axis="0 1 0" range="-2.0944 2.0944" damping="1.0" armature="0.3"/>
+          <joint name="j2" axis="0 1 0" range="-2.0944 2.0944" damping="18.3" armature="0.3"/>
           <inertial pos="0 0 0.1" mass="2.35" diaginertia="0.00995 0.00995 0.00423"/>
           <geom name="link2_geom" fromto="0 0 0 0 0 0.2" size="0.06"/>
           <body name="link3" pos="0 0 0.2">
-            <joint name="j3" axis="0 0 1" range="-2.96706 2.96706" damping="0.5" armature="0.2"/>
+            <joint name="j3" axis="0 0 1" range="-2.96706 2.96706" damping="9.0" armature="0.2"/>
             <inertial pos="0 0 0.1" mass="2.35" diaginertia="0.00995 0.00995 0.00423"/>
             <geom name="link3_geom" fromto="0 0 0 0 0 0.2" size="0.06"/>
             <body name="link4" pos="0 0 0.2">
-              <joint name="j4" axis="0 1 0" range="-2.0944 2.0944" damping="0.5" armature="0.2"/>
+              <joint name="j4" axis="0 1 0" range="-2.0944 2.0944" damping="9.0" armature="0.2"/>
               <inertial pos="0 0 0.1" mass="2.35" diaginertia="0.00995 0.00995 0.00423"/>
               <geom name="link4_geom" fromto="0 0 0 0 0 0.2" size="0.06"/>
               <body name="link5" pos="0 0 0.2">
-                <joint name="j5" axis="0 0 1" range="-2.96706 2.96706" damping="0.3" armature="0.1"/>
+                <joint name="j5" axis="0 0 1" range="-2.96706 2.96706" damping="5.6" armature="0.1"/>
                 <inertial pos="0 0 0.095" mass="1.6" diaginertia="0.00602 0.00602 0.00242"/>
                 <geom name="link5_geom" fromto="0 0 0 0 0 0.19" size="0.055"/>
                 <body name="link6" pos="0 0 0.19">
-                  <joint name="j6" axis="0 1 0" range="-2.0944 2.0944" damping="0.2" armature="0.05"/>
+                  <joint name="j6" axis="0 1 0" range="-2.0944 2.0944" damping="2.4" armature="0.05"/>
                   <inertial pos="0 0 0.0" mass="1.5" diaginertia="0.00219 0.00219 0.00188"/>
                   <geom name="link6_geom" type="sphere" size="0.055"/>
                   <body name="link7" pos="0 0 0">
-                    <joint name="j7" axis="0 0 1" range="-2.96706 2.96706" damping="0.2" armature="0.05"/>
+                    <joint name="j7" axis="0 0 1" range="-2.96706 2.96706" damping="2.4" armature="0.05"/>
                     <inertial pos="0 0 0.063" mass="0.1" diaginertia="0.00005 0.00005 0.00008"/>
                     <geom name="flange_geom" type="cylinder" size="0.04 0.0075" pos="0 0 0.0705" rgba="0.3 0.3 0.3 1"/>
                     <site name="flange" pos="0 0 0.078" size="0.005"/>
