@@ -28,24 +28,6 @@ if str(REPO) not in sys.path:  # the device copy of the repo has lepjax uninstal
 
 import lepjax  # noqa: E402,F401  (sets XLA_FLAGS and float32 matmul precision before jax is used)
 
-
-def _strip_removed_cpu_flag():
-    """jaxlib >= 0.11's XLA aborts on the unknown --xla_cpu_use_fusion_emitters that lepjax/_config.py
-    appends unconditionally; drop it before the first backend starts (as experiments/bench_env.py does)."""
-    from importlib.metadata import version
-    try:
-        major, minor = (int(x) for x in version("jaxlib").split(".")[:2])
-    except Exception:
-        return False
-    flags = os.environ.get("XLA_FLAGS", "")
-    if (major, minor) < (0, 11) or "xla_cpu_use_fusion_emitters" not in flags:
-        return False
-    os.environ["XLA_FLAGS"] = " ".join(f for f in flags.split() if "xla_cpu_use_fusion_emitters" not in f)
-    return True
-
-
-STRIPPED_FLAG = _strip_removed_cpu_flag()
-
 import jax  # noqa: E402
 
 from lepjax.io import atomic_write_text  # noqa: E402
@@ -97,8 +79,7 @@ def main(argv=None):
     fast = args.fast_compile == "on" or (args.fast_compile == "auto" and cpu and args.preset == "tiny")
     opts = pipeline.CPU_FAST_COMPILE if fast else None
     print(f"continual: preset {args.preset}, {config.lanes} lanes per task, backend {jax.default_backend()} "
-          f"({jax.devices()[0].device_kind}), out {args.out}" + (" [fast compile]" if fast else "")
-          + (" [stripped --xla_cpu_use_fusion_emitters]" if STRIPPED_FLAG else ""), flush=True)
+          f"({jax.devices()[0].device_kind}), out {args.out}" + (" [fast compile]" if fast else ""), flush=True)
     try:
         if args.plan:
             for stage, reason in pipeline.plan(config, args.out, force=args.force, redo=args.redo).items():

@@ -44,8 +44,6 @@ if str(REPO) not in sys.path:  # the device copy of the repo has lepjax uninstal
 
 import lepjax  # noqa: E402,F401  (sets XLA_FLAGS and float32 matmul precision before jax is used)
 
-
-
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402

@@ -1,5 +1,13 @@
 """The ``lepjax`` command line.
 
+    lepjax reproduce FIG|all [--preset quick|paper|tiny] [--out runs/<preset>]
+                                  run a paper figure (resumes an interrupted run), write figure + table
+    lepjax plot FIG|all [--out DIR]   figure + table again from the saved run data alone
+    lepjax train --agent ddpg|ppo --task T [--noise N --sigma S ...] [--lanes L] [--steps N] [--out DIR]
+                                  train lanes (seeds x instances) of one agent; curves + final params
+    lepjax fit-lep [--preset P] [--until lep1|lep2] [--out DIR]
+                                  the continuous-learning pipeline (PPO -> LEP1 -> DDPG+LEP1 -> LEP2)
+    lepjax bench [--task T] [--lanes L ...]   env steps/s, DDPG train steps/s, compile s, peak memory
     lepjax demo [--instances N] [--out DIR]   scripted controllers solving every KUKA task (+ partial
                                               versions), scores against the frozen thresholds, a figure
 """
@@ -79,6 +87,134 @@ def _plot_demo(curves, path):
     plt.close(fig)
 
 
+def _figs(name):
+    from lepjax import experiments
+
+    return list(experiments.FIGURES) if name == "all" else [name]
+
+
+def _reproduce(args):
+    from lepjax import experiments
+
+    out = args.out or f"runs/{args.preset}"
+    for fig in _figs(args.fig):
+        t0 = time.time()
+        r = experiments.reproduce(fig, args.preset, out)
+        d = Path(r["run_dir"])
+        print(f"[{fig}] {'finished' if r['finished'] else 'NOT finished'} in {time.time() - t0:.0f} s -> {d}")
+        table = d / f"{fig}_table.md"
+        if table.exists():
+            print(table.read_text())
+    return 0
+
+
+def _plot(args):
+    from lepjax import experiments
+
+    for fig in _figs(args.fig):
+        experiments.plot(fig, args.out)
+        print(f"[{fig}] figure and table rewritten in {experiments.run_dir(fig, args.out)}")
+    return 0
+
+
+def _train(args):
+    import jax
+    import numpy as np
+
+    from lepjax import envs, sharding
+    from lepjax.agents import common, ddpg, ppo
+    from lepjax.io import atomic_write_text, run_metadata
+
+    env = envs.make(args.task)
+    kw = dict(total_steps=args.steps, eval_every=args.eval_every, eval_episodes=args.eval_episodes)
+    if args.agent == "ppo":
+        cfg = ppo.make_config("baselines", **kw)
+        hp = ppo.make_hparams(cfg)
+    else:
+        cfg = ddpg.make_config("baselines", exploration=args.noise, replay_capacity=min(args.steps, 1_000_000), **kw)
+        hp = ddpg.make_hparams(cfg, noise={"sigma": args.sigma} if args.noise not in ("param_noise",) else None)
+    agent = ppo if args.agent == "ppo" else ddpg
+    trainer = agent.make_train(cfg, env)
+    lanes = args.lanes
+    inst = jax.vmap(env.sample_params)(jax.random.split(jax.random.key(args.instance_seed), lanes))
+    keys = jax.random.split(jax.random.key(args.seed), lanes)
+    hps = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (lanes,) + np.shape(x)), hp)
+    init = sharding.lane_parallel(trainer.init)
+    chunk = sharding.lane_parallel(trainer.train_chunk, static_argnums=1)
+    state = init(keys, inst, hps)
+    per = cfg.cycles_per_eval
+    from lepjax.lep.pipeline import _progress
+
+    t0 = time.time()
+    for _ in _progress(range(cfg.n_evals), cfg.n_evals, f"{args.agent} {args.task} ({lanes} lanes)", True):
+        state, _m = chunk(state, per)
+    curve = np.asarray(state.curve) / (env.episode_length if hasattr(env, "episode_length") else 1)
+    out = Path(args.out)
+    common.save_state(out / "params.npz", agent.params_of(state))
+    meta = run_metadata(vars(args))
+    meta["seconds"] = time.time() - t0
+    atomic_write_text(out / "curves.json", json.dumps({"meta": meta, "eval_steps": trainer.eval_steps.tolist(),
+                                                       "curve_normalised": curve.tolist()}, indent=1))
+    print("final normalised return per lane:", np.round(curve[:, -1], 3).tolist(), f"-> {out}")
+    return 0
+
+
+def _fit_lep(args):
+    from lepjax.lep import pipeline
+
+    result = pipeline.run_pipeline(pipeline.preset(args.preset), args.out, until=args.until)
+    print(pipeline.stage_table(result))
+    return 0
+
+
+def _bench(args):
+    import jax
+    import numpy as np
+
+    from lepjax import envs, sharding
+    from lepjax.agents import ddpg
+
+    env = envs.make(args.task)
+    print(sharding.device_summary())
+    for lanes in args.lanes:
+        inst = jax.vmap(env.sample_params)(jax.random.split(jax.random.key(0), lanes))
+        keys = jax.random.split(jax.random.key(1), lanes)
+
+        def roll(k, p):
+            obs, s = env.reset(k, p)
+
+            def f(s, _):
+                _, s, r, _, _ = env.step(k, s, jax.numpy.zeros(env.action_size), p)
+                return s, r
+            return jax.lax.scan(f, s, None, length=args.steps)[1].sum()
+        t0 = time.perf_counter()
+        prog = jax.jit(jax.vmap(roll)).lower(keys, inst).compile()
+        tc = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        jax.block_until_ready(prog(keys, inst))
+        te = time.perf_counter() - t0
+        cfg = ddpg.make_config("baselines", exploration="gaussian", replay_capacity=10_000, total_steps=1000,
+                               eval_every=1000, eval_episodes=1)
+        tr = ddpg.make_train(cfg, env)
+        hp = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (lanes,) + np.shape(x)),
+                          ddpg.make_hparams(cfg, noise={"sigma": 0.2}))
+        state = sharding.lane_parallel(tr.init)(keys, inst, hp)
+        chunk = sharding.lane_parallel(tr.train_chunk, static_argnums=1)
+        t0 = time.perf_counter()
+        state, _ = chunk(state, cfg.cycles_per_eval)
+        jax.block_until_ready(state)
+        tdc = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        state, _ = chunk(state, cfg.cycles_per_eval)
+        jax.block_until_ready(state)
+        tdr = time.perf_counter() - t0
+        mem = (sharding.device_summary().get("host_peak_rss_bytes") or 0) / 2**20
+        print(f"{args.task} lanes {lanes}: env {lanes * args.steps / te:,.0f} control steps/s (compile {tc:.1f} s); "
+              f"DDPG {lanes * 1000 / tdr:,.0f} env-steps/s incl. updates + eval (first chunk {tdc:.1f} s); "
+              f"host peak RSS {mem:.0f} MiB", flush=True)
+    return 0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="lepjax", description="Learning to Explore (Bogdanovic & Righetti 2019) in JAX")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -87,10 +223,41 @@ def main(argv=None):
     d.add_argument("--tasks", nargs="*", default=["reach", "force", "circle", "circle_force"])
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--out", default="runs/demo")
+    r = sub.add_parser("reproduce", help="run a paper figure (resumable), write its figure and table")
+    r.add_argument("fig", help="fig1, fig3, fig4, fig5, fig6, fig7 or all")
+    r.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"])
+    r.add_argument("--out", default=None, help="default runs/<preset>")
+    p = sub.add_parser("plot", help="figure + table again from a run's saved data")
+    p.add_argument("fig")
+    p.add_argument("--out", default="runs/quick")
+    t = sub.add_parser("train", help="train lanes of one agent on one task")
+    t.add_argument("--agent", default="ddpg", choices=["ddpg", "ppo"])
+    t.add_argument("--task", default="reach")
+    t.add_argument("--noise", default="gaussian")
+    t.add_argument("--sigma", type=float, default=0.2)
+    t.add_argument("--lanes", type=int, default=2)
+    t.add_argument("--steps", type=int, default=51_200)
+    t.add_argument("--eval-every", type=int, default=51_200)
+    t.add_argument("--eval-episodes", type=int, default=2)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--instance-seed", type=int, default=0)
+    t.add_argument("--out", default="runs/train")
+    f = sub.add_parser("fit-lep", help="the continuous-learning pipeline up to LEP1 or LEP2")
+    f.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"])
+    f.add_argument("--until", default="lep2", choices=["lep1", "lep2"])
+    f.add_argument("--out", default="runs/continual")
+    b = sub.add_parser("bench", help="env steps/s and DDPG training steps/s vs lanes")
+    b.add_argument("--task", default="force")
+    b.add_argument("--lanes", type=int, nargs="+", default=[1, 16])
+    b.add_argument("--steps", type=int, default=100)
     args = ap.parse_args(argv)
-    if args.cmd == "demo":
-        return _demo(args)
-    return 2
+    handlers = {"demo": _demo, "reproduce": _reproduce, "plot": _plot, "train": _train, "fit-lep": _fit_lep,
+                "bench": _bench}
+    try:
+        return handlers[args.cmd](args)
+    except ValueError as e:  # bad input: a clear message, no traceback
+        print(f"lepjax {args.cmd}: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
 from lepjax.envs.pointmass import pointmass_expert
 from lepjax.envs.reference import PlainArm
-from lepjax.envs.scripted import modes, scripted_rollouts
+from lepjax.envs.scripted import DAMPING_COMPENSATION, modes, scripted_rollouts
 
 KUKA = ("reach", "force", "circle", "circle_force")
 
@@ -141,12 +141,16 @@ def test_pressing_with_jacobian_transpose_gives_the_commanded_force():
         xy = 300.0 * (p.goal[:2] - s.ee_pos[:2]) - 35.0 * (jp @ s.data.qvel)[:2]
         f = jnp.concatenate([xy, jnp.array([-f_cmd])])
         m = 25.0 * jnp.cross(A.tool_axis(env.arm, s.data), jnp.array([0.0, 0.0, -1.0])) - 2.5 * (jr @ s.data.qvel)
-        tau = jp.T @ f + jr.T @ m - 1.0 * s.data.qvel
+        # the joints' viscous friction slows the settling: feed part of it forward, as the scripted
+        # controllers do (a static J^T f needs no compensation once the arm is at rest)
+        tau = jp.T @ f + jr.T @ m + DAMPING_COMPENSATION * damping * s.data.qvel
         return jnp.clip(tau / jnp.asarray(C.ACTION_TORQUE_SCALE), -1, 1)
+
+    damping = jnp.asarray(env.mj_model.dof_damping, jnp.float32)
 
     @jax.jit
     def run(s):
-        return jax.lax.scan(lambda s, _: (env.step(None, s, policy(s), p)[1], s.force), s, None, length=250)
+        return jax.lax.scan(lambda s, _: (env.step(None, s, policy(s), p)[1], s.force), s, None, length=400)
 
     _, s = reset(jax.random.PRNGKey(0), p)
     _, forces = run(s)

@@ -3,6 +3,7 @@ evaluation grid, one protocol-level environment step, and TrainState checkpoints
 ``load_state``, atomic ``.npz`` files).
 """
 import io
+import re
 import math
 import numbers
 
@@ -133,8 +134,14 @@ def state_to_arrays(state) -> dict:
         if _is_key(leaf):
             leaf = jax.random.key_data(leaf)
         out[f"leaf_{i:05d}"] = np.asarray(leaf)
-    out["__treedef__"] = np.asarray(str(treedef))
+    out["__treedef__"] = np.asarray(treedef_string(treedef))
     return out
+
+
+def treedef_string(treedef) -> str:
+    """The structure as a string without object addresses (MJX data holds static numpy wrappers whose
+    repr is ``<... object at 0x...>``: different in every process, the same structure)."""
+    return re.sub(r" at 0x[0-9a-fA-F]+", "", str(treedef))
 
 
 def save_state(path, state) -> None:
@@ -154,7 +161,7 @@ def load_state(path, like):
         n_saved = sum(1 for k in data.files if k.startswith("leaf_"))
         if n_saved != len(leaves):
             raise ValueError(f"load_state: {path} holds {n_saved} arrays, the template has {len(leaves)} leaves")
-        if saved_def is not None and saved_def != str(treedef):
+        if saved_def is not None and treedef_string(saved_def) != treedef_string(treedef):
             raise ValueError(f"load_state: the structure saved in {path} differs from the template's")
         out = []
         for i, ref in enumerate(leaves):

@@ -1,0 +1,102 @@
+"""The paper's experiments, one entry per figure, each with presets ``quick`` (CPU, minutes) and
+``paper`` (the paper's instance counts, >= 3 seeds, full grids); ``tiny`` for tests.
+
+  from lepjax import experiments
+  experiments.reproduce("fig3", "quick", "runs/quick")   # runs (resumably), then writes the figure + table
+  experiments.plot("fig3", "runs/quick")                 # figure + table again, from saved data alone
+
+  fig1   point mass (Sec. II-A): state-only vs history-conditioned heading distributions
+  fig3   task 1 reach: DDPG + LEP1 vs DDPG (Gaussian / OU grids) vs PPO, 6 instances
+  fig4   task 2 force, LEP1, 6 instances          fig5   task 3 circle, LEP1, 18 instances
+  fig6   task 4 circle + force, LEP2, 50 instances, + final-return distributions
+  fig7   task 4 pooled over every parametrization (the runs of fig6, in the same directory)
+
+Run directories: ``<out>/fig1``, ``<out>/fig3`` ... ``<out>/task4`` (figs 6 and 7 share it); each
+LEP figure also holds the continuous-learning pipeline that produced its LEP (``pipeline/``).
+"""
+from pathlib import Path
+
+from lepjax.experiments import compare, report
+
+FIGURES = ("fig1", "fig3", "fig4", "fig5", "fig6", "fig7")
+PRESETS = ("tiny", "quick", "paper")
+
+
+def run_dir(fig: str, out) -> Path:
+    """Where ``fig``'s data lives under ``out``."""
+    _check(fig)
+    return Path(out) / ("task4" if fig in ("fig6", "fig7") else fig)
+
+
+def _check(fig):
+    if fig not in FIGURES:
+        raise ValueError(f"unknown figure {fig!r}; valid: {list(FIGURES)} (or 'all')")
+
+
+def _fig1():
+    from lepjax.experiments import fig1_pointmass  # noqa: PLC0415  (only when asked: its own module)
+
+    return fig1_pointmass
+
+
+def config(fig: str, preset: str, **overrides):
+    """The config object of ``fig`` at ``preset``."""
+    _check(fig)
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; valid: {list(PRESETS)}")
+    if fig == "fig1":
+        return {"preset": preset, **overrides}
+    return compare.preset("fig6" if fig == "fig7" else fig, preset, **overrides)
+
+
+def reproduce(fig: str, preset: str = "quick", out="runs", *, verbose: bool = True, max_chunks=None,
+              **overrides) -> dict:
+    """Run ``fig`` (skipping finished work, resuming cut-short groups), then write its figure and table.
+    Returns a summary dict (``finished``, ``run_dir``, the figure's statistics)."""
+    cfg = config(fig, preset, **overrides)
+    d = run_dir(fig, out)
+    if fig == "fig1":
+        summary = _fig1().run(d, preset, overrides=overrides or None, verbose=verbose)
+        _fig1().plot(d)
+        return {"finished": True, "run_dir": str(d), "summary": summary}
+    status = compare.run(cfg, d, max_chunks=max_chunks, verbose=verbose)
+    out_stats = plot(fig, out) if status["finished"] else None
+    return {"finished": status["finished"], "run_dir": str(d), "groups": status["groups"], "stats": out_stats}
+
+
+def plot(fig: str, out="runs") -> dict:
+    """Figure + table of ``fig`` from the saved data under ``out`` (no training)."""
+    d = run_dir(fig, out)
+    if fig == "fig1":
+        return {"paths": [str(p) for p in _fig1().plot(d)]}
+    return report.report(d, fig, compare.load_groups(d))
+
+
+def script_main(fig: str, argv=None) -> int:
+    """The ``experiments/<fig>_*.py`` entry: ``--preset``, ``--out``, ``--print-config``, ``--plot-only``."""
+    import argparse
+    import dataclasses
+    import json
+
+    ap = argparse.ArgumentParser(description=f"reproduce {fig} of Bogdanovic & Righetti 2019")
+    ap.add_argument("--preset", default="quick", choices=list(PRESETS))
+    ap.add_argument("--out", default=None, help="default runs/<preset>")
+    ap.add_argument("--print-config", action="store_true", help="print the preset's config and exit")
+    ap.add_argument("--plot-only", action="store_true", help="figure + table from the saved data only")
+    args = ap.parse_args(argv)
+    out = args.out or f"runs/{args.preset}"
+    if args.print_config:
+        cfg = config(fig, args.preset)
+        print(json.dumps(dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else cfg, indent=1))
+        return 0
+    if args.plot_only:
+        plot(fig, out)
+    else:
+        reproduce(fig, args.preset, out)
+    table = run_dir(fig, out) / f"{fig}_table.md"
+    if table.exists():
+        print(table.read_text())
+    return 0
+
+
+__all__ = ["script_main", "FIGURES", "PRESETS", "config", "reproduce", "plot", "run_dir", "compare", "report"]

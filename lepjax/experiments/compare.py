@@ -1,0 +1,293 @@
+"""Figures 3-7: DDPG (Gaussian / OU / pink grids), DDPG + LEP (an h grid) and PPO on one KUKA task.
+
+One ``CompareConfig`` is one experiment (a task, its instances and seeds, the method grids). Every
+method family is one *group*, trained as one jitted program whose lanes are values x instances x
+seeds (lane ``(v, i, s)`` at ``(v * I + i) * S + s``); lanes are sharded over all visible devices by
+``lepjax.sharding.lane_parallel``. Every lane of instance i and seed s gets the same PRNG key in every
+group (common random numbers: paired comparisons across methods).
+
+  cfg = compare.preset("fig3", "quick")
+  compare.run(cfg, "runs/quick/fig3")      # resumable: groups done are skipped, a group cut short
+                                           # continues from its last checkpoint (chunk boundary)
+
+Run directory (all writes atomic): ``config.json`` (the config, metadata, git commit, seeds, the LEP
+files used), ``pipeline/`` (the continuous-learning pipeline that provides LEP1 / LEP2, see
+``lepjax.lep.pipeline``), ``leps/h<h>.npz`` (LEPs for other window lengths, trained on the pipeline's
+data), ``groups/<name>.npz`` (curves of a finished group), ``ckpt/<name>.npz`` + ``.json`` (the
+state of an unfinished group after its last chunk). Resuming gives the numbers of an uninterrupted
+run: the chunks are the same jitted program on the same state (tested).
+"""
+import dataclasses
+import io
+import json
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from lepjax import envs, sharding
+from lepjax.agents import common, ddpg, ppo
+from lepjax.exploration import stack_params
+from lepjax.io import atomic_write_bytes, atomic_write_text, run_metadata
+from lepjax.lep import pipeline as lep_pipeline
+from lepjax.lep import LEPConfig, load, load_lep, make_lep_noise, save_lep, summarize, train_lep
+
+FORMAT = "lepjax.experiments.compare/1"
+FIG_TASK = {"fig3": ("reach", "lep1"), "fig4": ("force", "lep1"), "fig5": ("circle", "lep1"),
+            "fig6": ("circle_force", "lep2"), "fig7": ("circle_force", "lep2")}
+LEP_DATA_STAGE = {"lep1": "traj_reach", "lep2": "traj_force_circle"}
+SIGMA_GRID = (0.05, 0.1, 0.2, 0.3, 0.5)  # SPEC section 6: Gaussian, OU (and pink) sigma grid
+H_GRID = (10, 25, 50, 100)  # SPEC section 6: LEP window lengths (suggested)
+PAPER_INSTANCES = {"fig3": 6, "fig4": 6, "fig5": 18, "fig6": 50, "fig7": 50}  # paper Figs. 3-7
+PAPER_SEEDS = 3  # SPEC section 6: at least 3 seeds per instance (the paper never says)
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareConfig:
+    fig: str
+    preset: str = "custom"
+    instances: int = 6
+    seeds: int = PAPER_SEEDS
+    total_steps: int = lep_pipeline.PAPER_DDPG_STEPS
+    eval_every: int = lep_pipeline.PAPER_EVAL_EVERY  # one grid for every method (multiple of 100 and ppo_n_steps)
+    eval_episodes: int = lep_pipeline.PAPER_EVAL_EPISODES
+    chunk_evals: int = 1  # curve points per jitted chunk (= checkpoint / progress granularity)
+    gaussian: tuple = SIGMA_GRID
+    ou: tuple = SIGMA_GRID
+    pink: tuple = ()
+    lep_h: tuple = H_GRID
+    ppo: bool = True
+    ppo_n_steps: int = 2048
+    ppo_minibatches: int = 32
+    ppo_epochs: int = 10
+    ddpg_replay: int = 1_000_000
+    ddpg_train_steps: int = 50
+    seed: int = 0
+    instance_seed: int = 1000  # instances differ from the pipeline's (fold_in salt per task as there)
+    pipeline_preset: str = "paper"  # the lep.pipeline preset whose LEP1 / LEP2 (and data) are used
+
+    def __post_init__(self):
+        if self.fig not in FIG_TASK:
+            raise ValueError(f"compare: unknown figure {self.fig!r}; valid: {sorted(FIG_TASK)}")
+        for name in ("instances", "seeds", "total_steps", "eval_every", "eval_episodes", "chunk_evals",
+                     "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ddpg_replay", "ddpg_train_steps"):
+            common.positive_int("compare", name, getattr(self, name))
+        for name in ("gaussian", "ou", "pink"):
+            vals = tuple(float(v) for v in getattr(self, name))
+            if any(not v > 0 for v in vals):
+                raise ValueError(f"compare: {name} sigmas must be > 0, got {vals}")
+            object.__setattr__(self, name, vals)
+        object.__setattr__(self, "lep_h", tuple(common.positive_int("compare", "lep_h", h) for h in self.lep_h))
+        if not (self.gaussian or self.ou or self.pink or self.lep_h or self.ppo):
+            raise ValueError("compare: no method to run (every grid is empty and ppo is off)")
+        lep_pipeline.preset(self.pipeline_preset)  # validates the name
+        for g in self.groups():  # the agents check grid divisibility (eval_every vs 100 / ppo_n_steps)
+            self.agent_config(g, lep_config=LEPConfig(17, 7, h=self.lep_h[0]) if g.startswith("lep") else None)
+        if (self.total_steps // self.eval_every) % self.chunk_evals:
+            raise ValueError(f"compare: chunk_evals {self.chunk_evals} must divide the "
+                             f"{self.total_steps // self.eval_every} curve points")
+
+    @property
+    def task(self) -> str:
+        return FIG_TASK[self.fig][0]
+
+    @property
+    def lep_stage(self) -> str:
+        return FIG_TASK[self.fig][1]
+
+    def groups(self) -> list:
+        """Names of the method groups, in run order."""
+        out = [f"ddpg_{n}" for n in ("gaussian", "ou", "pink") if getattr(self, n)]
+        out += [f"lep_h{h}" for h in self.lep_h]
+        return out + (["ppo"] if self.ppo else [])
+
+    def values(self, group: str) -> tuple:
+        """The grid values of a group (sigma for DDPG noises, the LEP scale 1.0, PPO: (0.0,))."""
+        if group.startswith("ddpg_"):
+            return getattr(self, group[5:])
+        return (1.0,) if group.startswith("lep") else (0.0,)
+
+    def agent_config(self, group: str, lep_config=None):
+        common_kw = dict(total_steps=self.total_steps, eval_every=self.eval_every, eval_episodes=self.eval_episodes)
+        if group == "ppo":
+            return ppo.make_config("baselines", n_steps=self.ppo_n_steps, n_minibatches=self.ppo_minibatches,
+                                   n_epochs=self.ppo_epochs, **common_kw)
+        noise = make_lep_noise(lep_config) if group.startswith("lep") else group[5:]
+        return ddpg.make_config("baselines", exploration=noise, train_steps=self.ddpg_train_steps,
+                                replay_capacity=max(min(self.ddpg_replay, self.total_steps), 64), **common_kw)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def preset(fig: str, name: str, **overrides) -> CompareConfig:
+    """``quick`` (CPU, minutes: tiny but real), ``paper`` (the paper's instance counts, 3 seeds, full
+    grids), ``tiny`` (tests)."""
+    if fig not in FIG_TASK:
+        raise ValueError(f"compare: unknown figure {fig!r}; valid: {sorted(FIG_TASK)}")
+    presets = {
+        "tiny": dict(instances=1, seeds=1, total_steps=400, eval_every=200, eval_episodes=1, gaussian=(0.2,),
+                     ou=(), lep_h=(10,), ppo=True, ppo_n_steps=200, ppo_minibatches=4, ppo_epochs=1,
+                     ddpg_train_steps=10, pipeline_preset="tiny"),
+        # 2 instances x 1 seed; sigma 0.2 only; the LEP of the "tiny" pipeline (its PPO does not learn
+        # in 256 steps: the LEP is real but untrained, so quick shows the data flow, not the claim);
+        # PPO with short updates (256 steps) to share the 6 400-step grid (LCM of 100 and 256).
+        "quick": dict(instances=2, seeds=1, total_steps=25_600, eval_every=6_400, eval_episodes=2,
+                      gaussian=(0.2,), ou=(0.2,), lep_h=(lep_pipeline.PRESETS["tiny"]["lep_h"],), ppo=True,
+                      ppo_n_steps=256, ppo_minibatches=4, ppo_epochs=4, chunk_evals=2, pipeline_preset="tiny"),
+        "paper": dict(instances=PAPER_INSTANCES[fig], seeds=PAPER_SEEDS, pink=SIGMA_GRID, chunk_evals=4),
+    }
+    if name not in presets:
+        raise ValueError(f"compare: unknown preset {name!r}; valid: {sorted(presets)}")
+    return CompareConfig(fig=fig, preset=name, **{**presets[name], **overrides})
+
+
+# --------------------------------------------------------------------------- LEP models
+
+def lep_model(config: CompareConfig, run_dir: Path, h: int, verbose=True):
+    """The LEP of window length h: the pipeline's LEP1 / LEP2 if h is the pipeline's, else one trained
+    with the pipeline's LEP settings on the same data (cached in ``run_dir/leps``). Returns (model, record)."""
+    pcfg = lep_pipeline.preset(config.pipeline_preset)
+    pdir = run_dir / "pipeline"
+    lep_pipeline.run_pipeline(pcfg, pdir, until=config.lep_stage, verbose=verbose)
+    env = envs.make(config.task)
+    if h == pcfg.lep_h:
+        path = pdir / config.lep_stage / "lep.npz"
+    else:
+        path = run_dir / "leps" / f"{config.lep_stage}_h{h}.npz"
+        if not path.exists():
+            data = load(pdir / LEP_DATA_STAGE[config.lep_stage] / "dataset.npz")
+            key = jax.random.fold_in(jax.random.key(pcfg.seed), 7000 + h)
+            k_split, k_train = jax.random.split(key)
+            train, held = data.split(k_split, pcfg.lep_val_frac)
+            lcfg = LEPConfig(int(env.observation_size), int(env.action_size), h=h, hidden=pcfg.lep_hidden)
+            params, hist = train_lep(k_train, lcfg, train, held, pcfg.lep_train_config())
+            save_lep(path, params, lcfg, {**data.provenance, "training": summarize(hist)})
+    model = load_lep(path, env=env)  # refuses a model for another action / observation size
+    return model, {"path": str(path), "h": h, "stage": config.lep_stage}
+
+
+# --------------------------------------------------------------------------- one group
+
+def _lanes(config: CompareConfig, group: str):
+    nv = len(config.values(group))
+    lane = np.arange(nv * config.instances * config.seeds)
+    return lane // (config.instances * config.seeds), (lane // config.seeds) % config.instances, lane % config.seeds
+
+
+def instances(config: CompareConfig):
+    env = envs.make(config.task)
+    salt = lep_pipeline.TASK_SALT[config.task]
+    keys = jax.random.split(jax.random.fold_in(jax.random.key(config.instance_seed), salt), config.instances)
+    return jax.vmap(env.sample_params)(keys)
+
+
+def _group_setup(config: CompareConfig, group: str, model=None):
+    env = envs.make(config.task)
+    acfg = config.agent_config(group, model.config if model is not None else None)
+    agent = ppo if group == "ppo" else ddpg
+    if group == "ppo":
+        hps = [ppo.make_hparams(acfg)]
+    elif model is not None:
+        hps = [ddpg.make_hparams(acfg, noise={"model": model.params, "scale": v}) for v in config.values(group)]
+    else:
+        hps = [ddpg.make_hparams(acfg, noise={"sigma": v}) for v in config.values(group)]
+    v_of, i_of, s_of = _lanes(config, group)
+    hp = jax.tree.map(lambda x: x[v_of], stack_params(hps))
+    inst = jax.tree.map(lambda x: x[i_of], instances(config))
+    pair_keys = jax.random.split(jax.random.key(config.seed), config.instances * config.seeds)
+    keys = pair_keys[i_of * config.seeds + s_of]
+    trainer = agent.make_train(acfg, env)
+    return agent, acfg, env, trainer, keys, inst, hp, (v_of, i_of, s_of)
+
+
+def run_group(config: CompareConfig, run_dir: Path, group: str, *, model=None, max_chunks=None, verbose=True):
+    """Train one group (resuming from its checkpoint); write ``groups/<group>.npz``. ``max_chunks``:
+    stop after that many chunks in this call (as an interruption would), leaving the checkpoint.
+    Returns True when the group is finished."""
+    out = run_dir / "groups" / f"{group}.npz"
+    if out.exists():
+        return True
+    agent, acfg, env, trainer, keys, inst, hp, (v_of, i_of, s_of) = _group_setup(config, group, model)
+    n_cycles = config.chunk_evals * acfg.cycles_per_eval
+    n_chunks = acfg.n_evals // config.chunk_evals
+    init = sharding.lane_parallel(trainer.init, keep_padded=False)
+    chunk = sharding.lane_parallel(trainer.train_chunk, static_argnums=1, keep_padded=False)
+    ckpt, ckpt_meta = run_dir / "ckpt" / f"{group}.npz", run_dir / "ckpt" / f"{group}.json"
+    done = 0
+    if ckpt_meta.exists():
+        meta = json.loads(ckpt_meta.read_text())
+        like = init(keys, inst, hp)  # the template (typed keys need real arrays, not eval_shape)
+        state, done = common.load_state(ckpt, like), int(meta["chunks_done"])
+        if verbose:
+            print(f"[{group}] resuming after chunk {done}/{n_chunks}", flush=True)
+    else:
+        state = init(keys, inst, hp)
+    t0 = time.perf_counter()
+    todo = n_chunks - done if max_chunks is None else min(n_chunks - done, max_chunks)
+    for _ in lep_pipeline._progress(range(todo), todo, f"{config.fig} {group} ({len(v_of)} lanes)", verbose):
+        state, _ = chunk(state, n_cycles)
+        jax.block_until_ready(state)
+        done += 1
+        common.save_state(ckpt, state)
+        atomic_write_text(ckpt_meta, json.dumps({"chunks_done": done, "n_chunks": n_chunks}))
+    if done < n_chunks:
+        return False
+    curve = np.asarray(state.curve, np.float64) / env.episode_length
+    buf = io.BytesIO()
+    np.savez(buf, curve=curve, eval_steps=trainer.eval_steps, values=np.asarray(config.values(group)),
+             lane_value=v_of, lane_instance=i_of, lane_seed=s_of, threshold=envs.threshold(config.task),
+             seconds=time.perf_counter() - t0)
+    atomic_write_bytes(out, buf.getvalue())
+    common.save_state(run_dir / "groups" / f"{group}_params.npz", agent.params_of(state))
+    ckpt.unlink(missing_ok=True)
+    ckpt_meta.unlink(missing_ok=True)
+    return True
+
+
+def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True) -> dict:
+    """Every group of ``config`` into ``run_dir`` (resumable; a run_dir holds one config: another one
+    raises). Returns {"finished": bool, "groups": {name: finished}}."""
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if cfg_path.exists():
+        old = json.loads(cfg_path.read_text())["config"]
+        if old != json.loads(json.dumps(config.to_dict())):
+            diff = sorted(k for k in old if old.get(k) != json.loads(json.dumps(config.to_dict())).get(k))
+            raise ValueError(f"compare: {run_dir} holds a run of another config (fields {diff} differ); "
+                             "use another directory")
+    status, leps = {}, {}
+    for group in config.groups():
+        model = None
+        if group.startswith("lep"):
+            model, leps[group] = lep_model(config, run_dir, int(group[5:]), verbose)
+        if not cfg_path.exists():
+            _write_config(config, cfg_path, leps)
+        status[group] = run_group(config, run_dir, group, model=model, max_chunks=max_chunks, verbose=verbose)
+        if max_chunks is not None and not status[group]:
+            break
+    _write_config(config, cfg_path, leps)
+    return {"finished": all(status.get(g, False) for g in config.groups()), "groups": status}
+
+
+def _write_config(config, path, leps):
+    meta = run_metadata(config.to_dict())
+    meta.update(format=FORMAT, seeds={"seed": config.seed, "instance_seed": config.instance_seed}, leps=leps,
+                devices=sharding.device_summary()["device_count"])
+    atomic_write_text(path, json.dumps(meta, indent=1, default=str))
+
+
+def load_groups(run_dir) -> dict:
+    """{group: dict of arrays} of the finished groups in ``run_dir``."""
+    out = {}
+    for p in sorted((Path(run_dir) / "groups").glob("*.npz")):
+        if p.stem.endswith("_params"):
+            continue
+        with np.load(p) as f:
+            out[p.stem] = {k: f[k] for k in f.files}
+    return out
+
+
+__all__ = ["CompareConfig", "preset", "run", "run_group", "lep_model", "instances", "load_groups", "FIG_TASK",
+           "SIGMA_GRID", "H_GRID"]

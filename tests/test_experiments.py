@@ -1,0 +1,84 @@
+"""``lepjax.experiments``: a figure runs end to end, resumes to the uninterrupted result, and is
+re-plotted from its saved data; the CLI front end. Tiny KUKA runs (MJX compiles dominate)."""
+import json
+
+import numpy as np
+import pytest
+
+from lepjax import experiments
+from lepjax.cli import main as cli_main
+from lepjax.experiments import compare
+
+ONLY_GAUSS = dict(lep_h=(), ppo=False)  # one group: the resume test needs no LEP or PPO
+
+
+def _groups_equal(a, b):
+    ga, gb = compare.load_groups(a), compare.load_groups(b)
+    assert ga.keys() == gb.keys() and ga
+    for name in ga:
+        np.testing.assert_array_equal(ga[name]["curve"], gb[name]["curve"])
+    pa = np.load(a / "groups" / "ddpg_gaussian_params.npz")
+    pb = np.load(b / "groups" / "ddpg_gaussian_params.npz")
+    for k in pa.files:
+        np.testing.assert_array_equal(pa[k], pb[k])
+
+
+def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
+    cfg = compare.preset("fig3", "tiny", **ONLY_GAUSS)
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    assert compare.run(cfg, full, verbose=False)["finished"]
+    # interrupted after one of its two chunks: the checkpoint is there, the group is not
+    status = compare.run(cfg, cut, max_chunks=1, verbose=False)
+    assert not status["finished"]
+    assert (cut / "ckpt" / "ddpg_gaussian.npz").exists() and not (cut / "groups" / "ddpg_gaussian.npz").exists()
+    assert json.loads((cut / "ckpt" / "ddpg_gaussian.json").read_text())["chunks_done"] == 1
+    assert compare.run(cfg, cut, verbose=False)["finished"]
+    _groups_equal(full, cut)
+    assert not (cut / "ckpt" / "ddpg_gaussian.npz").exists()  # removed once the group is done
+    meta = json.loads((cut / "config.json").read_text())
+    assert meta["config"]["fig"] == "fig3" and meta["git_commit"] and meta["seeds"]["seed"] == 0
+    # a run directory holds one config
+    with pytest.raises(ValueError, match="another config"):
+        compare.run(compare.preset("fig3", "tiny", **ONLY_GAUSS, seed=1), cut, verbose=False)
+
+
+def test_reproduce_fig3_tiny_writes_figure_table_and_replots(tmp_path):
+    r = experiments.reproduce("fig3", "tiny", tmp_path, verbose=False)
+    d = tmp_path / "fig3"
+    assert r["finished"] and set(r["groups"]) == {"ddpg_gaussian", "lep_h10", "ppo"}
+    for name in ("fig3.png", "fig3_table.md", "fig3_stats.json"):
+        assert (d / name).stat().st_size > 0
+    stats = json.loads((d / "fig3_stats.json").read_text())
+    assert {"DDPG Gaussian sigma=0.2", "DDPG + LEP h10", "PPO"} <= set(stats)
+    lep = stats["DDPG + LEP h10"]
+    assert lep["vs"] == "DDPG Gaussian sigma=0.2" and "speedup_rmst" in lep
+    for row in stats.values():
+        assert 0.0 <= row["fraction_solved"] <= 1.0 and np.isfinite(row["final_mean"])
+    # the pipeline's LEP1 is the one recorded and used
+    meta = json.loads((d / "config.json").read_text())
+    assert meta["leps"]["lep_h10"]["path"].endswith("pipeline/lep1/lep.npz")
+    # plot again from the saved data alone (CLI)
+    (d / "fig3.png").unlink()
+    assert cli_main(["plot", "fig3", "--out", str(tmp_path)]) == 0
+    assert (d / "fig3.png").stat().st_size > 0
+
+
+def test_bad_input_is_refused_clearly(capsys):
+    with pytest.raises(ValueError, match="unknown figure 'fig2'"):
+        experiments.config("fig2", "quick")
+    with pytest.raises(ValueError, match="unknown preset 'huge'"):
+        experiments.config("fig3", "huge")
+    with pytest.raises(ValueError, match="sigmas must be > 0"):
+        compare.preset("fig3", "tiny", gaussian=(-0.1,))
+    with pytest.raises(ValueError, match="eval_every"):
+        compare.preset("fig3", "tiny", eval_every=150)  # not a multiple of DDPG's 100-step cycle... or PPO's
+    assert cli_main(["reproduce", "fig9"]) == 2
+    assert "unknown figure 'fig9'" in capsys.readouterr().err
+
+
+def test_presets_follow_the_paper():
+    for fig, n in compare.PAPER_INSTANCES.items():
+        cfg = experiments.config(fig, "paper")
+        assert cfg.instances == n and cfg.seeds >= 3
+        assert cfg.gaussian == compare.SIGMA_GRID and cfg.ou == compare.SIGMA_GRID and cfg.lep_h == compare.H_GRID
+    assert experiments.run_dir("fig7", "x") == experiments.run_dir("fig6", "x")  # fig7 pools fig6's runs
