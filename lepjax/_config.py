@@ -6,7 +6,8 @@
   no longer knows the flag (it aborts on it: seen with jax 0.11.2 on the GPU machines), so it is only
   added for older jaxlib.
 * float32 matmuls at full precision: RL is known to break under TF32 on GPUs (SPEC.md section 4).
-* ``LEPJAX_CACHE_DIR`` (optional): a persistent compilation cache; tests and benchmarks set it.
+* ``LEPJAX_CACHE_DIR`` (optional): a persistent compilation cache; tests and benchmarks set it, and
+  the ``lepjax`` command uses ``DEFAULT_CLI_CACHE`` when it is unset.
 """
 import os
 from importlib import metadata
@@ -27,8 +28,16 @@ import jax  # noqa: E402
 
 jax.config.update("jax_default_matmul_precision", "highest")
 
-_cache = os.environ.get("LEPJAX_CACHE_DIR")
-if _cache:
-    jax.config.update("jax_compilation_cache_dir", _cache)
+# The command line's default cache folder when LEPJAX_CACHE_DIR is unset (ours: the XDG cache home).
+DEFAULT_CLI_CACHE = os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "lepjax", "xla")
+
+
+def enable_cache(path) -> None:
+    """Persistent compilation cache in ``path`` (every program compiled for >= 0.5 s)."""
+    jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+if os.environ.get("LEPJAX_CACHE_DIR"):
+    enable_cache(os.environ["LEPJAX_CACHE_DIR"])

@@ -3,6 +3,7 @@
     lepjax reproduce FIG|all [--preset quick|paper|tiny] [--out runs/<preset>]
                                   run a paper figure (resumes an interrupted run), write figure + table
     lepjax plot FIG|all [--out DIR]   figure + table again from the saved run data alone
+    lepjax results [--out DIR] [--path RESULTS.md]   the paper's claims beside ours, from stored data
     lepjax train --agent ddpg|ppo --task T [--noise N --sigma S ...] [--lanes L] [--steps N] [--out DIR]
                                   train lanes (seeds x instances) of one agent; curves + final params
     lepjax fit-lep [--preset P] [--until lep1|lep2] [--out DIR]
@@ -114,6 +115,13 @@ def _plot(args):
     for fig in _figs(args.fig):
         experiments.plot(fig, args.out)
         print(f"[{fig}] figure and table rewritten in {experiments.run_dir(fig, args.out)}")
+    return 0
+
+
+def _results(args):
+    from lepjax.experiments.results import write_results
+
+    print(write_results(args.out, args.path))
     return 0
 
 
@@ -230,6 +238,9 @@ def main(argv=None):
     p = sub.add_parser("plot", help="figure + table again from a run's saved data")
     p.add_argument("fig")
     p.add_argument("--out", default="runs/quick")
+    q = sub.add_parser("results", help="RESULTS.md: the paper's claims beside ours, from stored run data")
+    q.add_argument("--out", default="runs/paper", help="the reproduce --out folder")
+    q.add_argument("--path", default="RESULTS.md")
     t = sub.add_parser("train", help="train lanes of one agent on one task")
     t.add_argument("--agent", default="ddpg", choices=["ddpg", "ppo"])
     t.add_argument("--task", default="reach")
@@ -251,8 +262,14 @@ def main(argv=None):
     b.add_argument("--lanes", type=int, nargs="+", default=[1, 16])
     b.add_argument("--steps", type=int, default=100)
     args = ap.parse_args(argv)
+    import os
+
+    from lepjax import _config
+
+    if not os.environ.get("LEPJAX_CACHE_DIR"):  # compiled programs are kept between invocations
+        _config.enable_cache(_config.DEFAULT_CLI_CACHE)
     handlers = {"demo": _demo, "reproduce": _reproduce, "plot": _plot, "train": _train, "fit-lep": _fit_lep,
-                "bench": _bench}
+                "bench": _bench, "results": _results}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input: a clear message, no traceback

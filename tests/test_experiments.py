@@ -8,6 +8,7 @@ import pytest
 from lepjax import experiments
 from lepjax.cli import main as cli_main
 from lepjax.experiments import compare
+from lepjax.experiments.results import _kuka_row, _speed_verdict, write_results
 
 ONLY_GAUSS = dict(lep_h=(), ppo=False)  # one group: the resume test needs no LEP or PPO
 
@@ -57,6 +58,11 @@ def test_reproduce_fig3_tiny_writes_figure_table_and_replots(tmp_path):
     # the pipeline's LEP1 is the one recorded and used
     meta = json.loads((d / "config.json").read_text())
     assert meta["leps"]["lep_h10"]["path"].endswith("pipeline/lep1/lep.npz")
+    # RESULTS.md from the stored data: fig3 has numbers and verdicts, the figures not run say so
+    text = write_results(tmp_path, tmp_path / "RESULTS.md")
+    fig3_row = next(line for line in text.splitlines() if line.startswith("| fig3 "))
+    assert "speed-up > 2x:" in fig3_row and "| tiny |" in fig3_row
+    assert "| fig4 | " in text and "not run" in text.split("| fig4 | ")[1].splitlines()[0]
     # plot again from the saved data alone (CLI)
     (d / "fig3.png").unlink()
     assert cli_main(["plot", "fig3", "--out", str(tmp_path)]) == 0
@@ -82,3 +88,20 @@ def test_presets_follow_the_paper():
         assert cfg.instances == n and cfg.seeds >= 3
         assert cfg.gaussian == compare.SIGMA_GRID and cfg.ou == compare.SIGMA_GRID and cfg.lep_h == compare.H_GRID
     assert experiments.run_dir("fig7", "x") == experiments.run_dir("fig6", "x")  # fig7 pools fig6's runs
+
+
+def test_results_verdicts_follow_the_confidence_intervals():
+    assert _speed_verdict({"estimate": 3.0, "lo": 2.2, "hi": 4.0}, 2.0) == "reproduced"
+    assert _speed_verdict({"estimate": 1.2, "lo": 0.9, "hi": 1.5}, 2.0) == "not reproduced"
+    assert _speed_verdict({"estimate": 2.1, "lo": 1.5, "hi": 3.0}, 2.0) == "inconclusive"
+    row = lambda solved, cross, iqr: {"fraction_solved": solved, "mean_curve_crossing": cross, "final_iqr": iqr,
+                                      "final_iqm": {"estimate": 0.8}}
+    stats = {"DDPG Gaussian sigma=0.2": row(0.5, 4e5, 0.2),
+             "DDPG + LEP h25": {**row(1.0, 2e5, 0.05), "vs": "DDPG Gaussian sigma=0.2",
+                                "speedup_rmst": {"estimate": 1.0, "lo": 0.8, "hi": 1.3}},
+             "PPO": row(0.0, float("inf"), 0.3)}
+    _, v = _kuka_row("fig6", stats)
+    assert "speed-up > 1.5x: not reproduced" in v and "PPO fails: reproduced" in v
+    assert "tighter final distribution: reproduced" in v
+    _, v = _kuka_row("fig5", stats)
+    assert "parity: reproduced" in v

@@ -59,6 +59,7 @@ def statistics(steps, meths: dict, thr: float, seed: int = 0) -> dict:
             "mean_curve_crossing": A.mean_curve_crossing(steps, curve, thr),
             "fraction_solved": A.fraction_solved(obs), "km_median": A.km_median(times, obs),
             "rmst": A.restricted_mean(times, obs, tau), "final_mean": float(np.mean(final)),
+            "final_iqr": float(np.subtract(*np.percentile(final, [75, 25]))),
             "final_iqm": A.stratified_bootstrap_ci(final, strata, A.iqm, N_BOOT, seed=seed)._asdict(),
         }
         rows[label]["final_iqm"].pop("samples", None)

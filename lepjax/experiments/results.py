@@ -1,0 +1,132 @@
+"""RESULTS.md: the paper's claims (SPEC section 6) beside ours, regenerated from stored run data.
+
+  python -m lepjax.experiments.results runs/paper RESULTS.md     # or: lepjax results --out runs/paper
+
+Every number comes from a figure's saved statistics (``<fig>_stats.json``, ``fig1_data.npz``); a
+figure without data is listed as "not run". Each claim gets a mechanical verdict, so the words cannot
+drift from the numbers:
+  * speed-up claims ("LEP more than 2x faster"): reproduced if the stratified bootstrap 95 % CI of the
+    RMST speed-up lies above the factor, not reproduced if it lies below, else inconclusive;
+  * parity (Fig. 5): reproduced if the CI contains 1;
+  * "PPO fails": reproduced if PPO solved none of its runs; "converges": every method's mean curve
+    crosses the threshold; "tighter final distribution": LEP's final-return IQR < DDPG's;
+  * Fig. 1: state-only circular variance > STATE_ONLY_NEAR_UNIFORM and the history-conditioned one at
+    k = 1 below half of it (analytic and learned).
+"""
+import json
+import sys
+
+import numpy as np
+
+from lepjax.io import atomic_write_text
+
+STATE_ONLY_NEAR_UNIFORM = 0.8  # ours: circular variance 1 = uniform; 0.8 = "near uniform"
+# The factor a speed-up CI must clear: "more than 2x" (Figs. 3, 4); "about 2x" (Fig. 6) read as > 1.5x (ours).
+SPEEDUP_FACTOR = {"fig3": 2.0, "fig4": 2.0, "fig6": 1.5}
+CLAIMS = {
+    "fig1": "the state-only mixture is near uniform; conditioning on history focuses it",
+    "fig3": "all converge; LEP more than 2x faster than DDPG; PPO slower",
+    "fig4": "LEP more than 2x faster than DDPG; PPO fails",
+    "fig5": "no gain but no harm (parity); PPO just misses",
+    "fig6": "LEP about 2x faster; tighter final distribution; PPO fails",
+    "fig7": "LEP barely degrades; DDPG's mean never reaches the threshold",
+}
+
+
+def _ci(d):
+    return f"{d['estimate']:.2f} [{d['lo']:.2f}, {d['hi']:.2f}]"
+
+
+def _speed_verdict(sp, factor):
+    if sp is None:
+        return "no LEP / DDPG pair"
+    if sp["lo"] > factor:
+        return "reproduced"
+    if sp["hi"] < factor:
+        return "not reproduced"
+    return "inconclusive"
+
+
+def _kuka_row(fig, stats):
+    lep = next((k for k in stats if k.startswith("DDPG + LEP")), None)
+    ddpg = [k for k in stats if k.startswith("DDPG") and k != lep]
+    sp = stats[lep].get("speedup_rmst") if lep else None
+    parts, verdicts = [], []
+    for k, r in stats.items():
+        parts.append(f"{k}: solved {r['fraction_solved']:.0%}, final IQM {r['final_iqm']['estimate']:.3f}")
+    if sp:
+        parts.append(f"LEP speed-up (RMST) vs {stats[lep]['vs']}: {_ci(sp)}")
+    ppo = stats.get("PPO")
+    if fig in ("fig3", "fig4", "fig6"):
+        factor = SPEEDUP_FACTOR[fig]
+        verdicts.append(f"speed-up > {factor:g}x: {_speed_verdict(sp, factor)}")
+    if fig == "fig5":
+        verdicts.append("parity: " + ("no LEP / DDPG pair" if sp is None else
+                                      "reproduced" if sp["lo"] <= 1.0 <= sp["hi"] else "not reproduced"))
+    if fig == "fig3":
+        conv = all(np.isfinite(r["mean_curve_crossing"]) for r in stats.values())
+        verdicts.append(f"all converge: {'reproduced' if conv else 'not reproduced'}")
+    if fig in ("fig4", "fig6") and ppo is not None:
+        verdicts.append(f"PPO fails: {'reproduced' if ppo['fraction_solved'] == 0 else 'not reproduced'}")
+    if fig == "fig6" and lep and ddpg:
+        tight = stats[lep]["final_iqr"] < min(stats[k]["final_iqr"] for k in ddpg)
+        verdicts.append(f"tighter final distribution: {'reproduced' if tight else 'not reproduced'}")
+    if fig == "fig7" and ddpg:
+        never = all(not np.isfinite(stats[k]["mean_curve_crossing"]) for k in ddpg)
+        verdicts.append(f"DDPG mean never reaches the threshold: {'reproduced' if never else 'not reproduced'}")
+    return "; ".join(parts), "; ".join(verdicts)
+
+
+def _fig1_row(d):
+    so = float(d["state_only_var_mean"])
+    an, ls = d["analytic_var_mean"], d["lstm_var_mean"]
+    k1 = int(np.argmax(d["history_lengths"] >= 1))
+    ok = (float(an[0]) > STATE_ONLY_NEAR_UNIFORM and so > STATE_ONLY_NEAR_UNIFORM
+          and an[k1] < 0.5 * an[0] and ls[k1] < 0.5 * so)
+    ours = (f"circular variance state-only {float(an[0]):.2f} (analytic) / {so:.2f} (learned h=1); "
+            f"k={int(d['history_lengths'][k1])}: {float(an[k1]):.3f} (analytic) / {float(ls[k1]):.3f} (LSTM)")
+    return ours, "reproduced" if ok else "not reproduced"
+
+
+def rows(out_root) -> list:
+    from lepjax import experiments
+
+    out = []
+    for fig in experiments.FIGURES:
+        d = experiments.run_dir(fig, out_root)
+        preset = "?"
+        if (d / "config.json").exists():
+            preset = json.loads((d / "config.json").read_text())["config"].get("preset", "?")
+        if fig == "fig1":
+            path = d / "fig1_data.npz"
+            if path.exists():
+                with np.load(path) as f:
+                    ours, verdict = _fig1_row({k: f[k] for k in f.files})
+            else:
+                ours, verdict = "not run", "-"
+        else:
+            path = d / f"{fig}_stats.json"
+            ours, verdict = _kuka_row(fig, json.loads(path.read_text())) if path.exists() else ("not run", "-")
+        out.append({"fig": fig, "claim": CLAIMS[fig], "ours": ours, "verdict": verdict, "preset": preset,
+                    "figure": str(d / f"{fig}.png")})
+    return out
+
+
+def write_results(out_root, path="RESULTS.md") -> str:
+    from lepjax.io import git_commit
+
+    lines = ["# Results: the paper's claims beside ours", "",
+             f"Generated by `python -m lepjax.experiments.results {out_root} {path}` from the stored run "
+             f"data under `{out_root}` (lepjax commit {git_commit()}). Verdicts are mechanical (rules in "
+             "`lepjax/experiments/results.py`); CIs are stratified (by instance) bootstrap 95 % intervals.", "",
+             "| fig | paper's claim | preset | ours | verdict |", "|---|---|---|---|---|"]
+    for r in rows(out_root):
+        lines.append(f"| {r['fig']} | {r['claim']} | {r['preset']} | {r['ours']} | {r['verdict']} |")
+    text = "\n".join(lines) + "\n"
+    atomic_write_text(path, text)
+    return text
+
+
+if __name__ == "__main__":
+    print(write_results(sys.argv[1] if len(sys.argv) > 1 else "runs/paper",
+                        sys.argv[2] if len(sys.argv) > 2 else "RESULTS.md"))
