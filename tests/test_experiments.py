@@ -61,7 +61,7 @@ def test_reproduce_fig3_tiny_writes_figure_table_and_replots(tmp_path):
     # RESULTS.md from the stored data: fig3 has numbers and verdicts, the figures not run say so
     text = write_results(tmp_path, tmp_path / "RESULTS.md")
     fig3_row = next(line for line in text.splitlines() if line.startswith("| fig3 "))
-    assert "speed-up > 2x:" in fig3_row and "| tiny |" in fig3_row
+    assert ("speed-up > 2x:" in fig3_row or "inconclusive: no run" in fig3_row) and "| tiny |" in fig3_row
     assert "| fig4 | " in text and "not run" in text.split("| fig4 | ")[1].splitlines()[0]
     # plot again from the saved data alone (CLI)
     (d / "fig3.png").unlink()
@@ -105,3 +105,5 @@ def test_results_verdicts_follow_the_confidence_intervals():
     assert "tighter final distribution: reproduced" in v
     _, v = _kuka_row("fig5", stats)
     assert "parity: reproduced" in v
+    nothing = {k: {**r, "fraction_solved": 0.0} for k, r in stats.items()}
+    assert _kuka_row("fig4", nothing)[1].startswith("inconclusive")

@@ -84,8 +84,10 @@ def _fmt(x):
 
 
 def table(rows: dict, thr: float) -> str:
-    lines = [f"threshold {thr:.3f} (normalised return); times in env steps; CIs: stratified bootstrap 95 %",
-             "", "| method | runs | mean curve crosses | solved | KM median | RMST | final IQM [95 % CI] | "
+    lines = [f"threshold {thr:.3f} (normalised return); times in env steps; CIs: stratified bootstrap 95 %"]
+    if all(r["runs"] == r["instances"] for r in rows.values()):
+        lines.append("(one run per instance: a bootstrap within instances cannot vary, so every CI has zero width)")
+    lines += ["", "| method | runs | mean curve crosses | solved | KM median | RMST | final IQM [95 % CI] | "
              "LEP speed-up (RMST) [CI] | P(LEP > DDPG) final [CI] |", "|---|---:|---:|---:|---:|---:|---|---|---|"]
     for label, r in rows.items():
         iq = r["final_iqm"]

@@ -10,6 +10,7 @@ drift from the numbers:
   * parity (Fig. 5): reproduced if the CI contains 1;
   * "PPO fails": reproduced if PPO solved none of its runs; "converges": every method's mean curve
     crosses the threshold; "tighter final distribution": LEP's final-return IQR < DDPG's;
+  * a figure where no run of any method reached the threshold: inconclusive (every claim is relative);
   * Fig. 1: state-only circular variance > STATE_ONLY_NEAR_UNIFORM and the history-conditioned one at
     k = 1 below half of it (analytic and learned).
 """
@@ -57,6 +58,8 @@ def _kuka_row(fig, stats):
     if sp:
         parts.append(f"LEP speed-up (RMST) vs {stats[lep]['vs']}: {_ci(sp)}")
     ppo = stats.get("PPO")
+    if all(r["fraction_solved"] == 0 for r in stats.values()):
+        return "; ".join(parts), "inconclusive: no run of any method reached the threshold"
     if fig in ("fig3", "fig4", "fig6"):
         factor = SPEEDUP_FACTOR[fig]
         verdicts.append(f"speed-up > {factor:g}x: {_speed_verdict(sp, factor)}")
@@ -120,8 +123,14 @@ def write_results(out_root, path="RESULTS.md") -> str:
              f"data under `{out_root}` (lepjax commit {git_commit()}). Verdicts are mechanical (rules in "
              "`lepjax/experiments/results.py`); CIs are stratified (by instance) bootstrap 95 % intervals.", "",
              "| fig | paper's claim | preset | ours | verdict |", "|---|---|---|---|---|"]
-    for r in rows(out_root):
+    table = rows(out_root)
+    for r in table:
         lines.append(f"| {r['fig']} | {r['claim']} | {r['preset']} | {r['ours']} | {r['verdict']} |")
+    small = sorted({r["preset"] for r in table if r["preset"] not in ("paper", "?")})
+    if small:
+        lines += ["", f"**Not paper-scale:** rows of preset(s) {small} come from small runs (few instances, one seed, "
+                  "short training); their verdicts say what those runs show, not whether the paper's claim holds. "
+                  "The paper-scale rows need `lepjax reproduce all --preset paper` (a GPU), then this command."]
     text = "\n".join(lines) + "\n"
     atomic_write_text(path, text)
     return text
