@@ -59,24 +59,14 @@ from mujoco import rollout as mj_rollout  # noqa: E402
 
 from lepjax.envs import arm as A  # noqa: E402
 from lepjax.envs import kuka_constants as C  # noqa: E402
+from lepjax._config import CACHE_EVENTS  # noqa: E402
 from lepjax.envs import make  # noqa: E402
 
 DEFAULT_BATCHES = [1, 4, 16, 64, 256, 1024]
 FULL_BATCHES = [1, 4, 16, 64, 256, 1024, 4096, 16384, 65536]
 SUB = C.CONTROL_SUBSTEPS
 
-# -- persistent-cache hit counting ------------------------------------------------------------------
-_EVENTS = {"hits": 0, "misses": 0}
-
-
-def _listen(event, **_):
-    if event == "/jax/compilation_cache/cache_hits":
-        _EVENTS["hits"] += 1
-    elif event == "/jax/compilation_cache/cache_misses":
-        _EVENTS["misses"] += 1
-
-
-jax.monitoring.register_event_listener(_listen)
+_EVENTS = CACHE_EVENTS  # persistent-cache hits / misses, counted by lepjax._config
 
 
 def _time_calls(call, n_chunks, repeats):

@@ -58,6 +58,7 @@ import numpy as np  # noqa: E402
 from lepjax import envs  # noqa: E402
 from lepjax.agents import ddpg, ppo  # noqa: E402
 from lepjax.evaluation import evaluate  # noqa: E402
+from lepjax._config import CACHE_EVENTS  # noqa: E402
 from lepjax.io import atomic_write_text, run_metadata  # noqa: E402
 
 CPU_LANES = [1, 2, 4, 8]
@@ -65,17 +66,7 @@ GPU_LANES = [1, 8, 32, 128, 300]
 TARGET_LANES, TARGET_STEPS, TARGET_S = 300, 1_000_000, 15 * 60
 DEFAULT_GRID = 51_200  # ddpg/ppo default eval_every
 
-_EVENTS = {"hits": 0, "misses": 0}
-
-
-def _listen(event, **_):
-    if event == "/jax/compilation_cache/cache_hits":
-        _EVENTS["hits"] += 1
-    elif event == "/jax/compilation_cache/cache_misses":
-        _EVENTS["misses"] += 1
-
-
-jax.monitoring.register_event_listener(_listen)
+_EVENTS = CACHE_EVENTS  # persistent-cache hits / misses, counted by lepjax._config
 
 
 def _broadcast(tree, n):

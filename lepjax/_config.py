@@ -39,5 +39,18 @@ def enable_cache(path) -> None:
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+# Persistent-cache hits / misses of this process (jax.monitoring events), for benchmarks' compile times.
+CACHE_EVENTS = {"hits": 0, "misses": 0}
+
+
+def _count_cache_event(event, **_):
+    if event == "/jax/compilation_cache/cache_hits":
+        CACHE_EVENTS["hits"] += 1
+    elif event == "/jax/compilation_cache/cache_misses":
+        CACHE_EVENTS["misses"] += 1
+
+
+jax.monitoring.register_event_listener(_count_cache_event)
+
 if os.environ.get("LEPJAX_CACHE_DIR"):
     enable_cache(os.environ["LEPJAX_CACHE_DIR"])

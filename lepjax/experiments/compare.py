@@ -252,9 +252,9 @@ def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True) -> dic
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if cfg_path.exists():
-        old = json.loads(cfg_path.read_text())["config"]
-        if old != json.loads(json.dumps(config.to_dict())):
-            diff = sorted(k for k in old if old.get(k) != json.loads(json.dumps(config.to_dict())).get(k))
+        old, new = json.loads(cfg_path.read_text())["config"], json.loads(json.dumps(config.to_dict()))
+        if old != new:
+            diff = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
             raise ValueError(f"compare: {run_dir} holds a run of another config (fields {diff} differ); "
                              "use another directory")
     status, leps = {}, {}
