@@ -6,15 +6,15 @@ chunks of ``--chunk`` control steps, each chunk a ``lax.scan`` of ``vmap(env.ste
 count is a runtime argument, so one compiled program serves the calibration call and the timed calls.
 
 Lines per (task, B):
-  env   lepjax ``env.step`` (5 physics steps + gravity compensation + kinematics + reward each).
-  bare  ``lax.scan(vmap(mjx.step))`` on the same model with random torques in ctrl: no gravity
-        compensation, no reward, no kinematics refresh. env/bare = overhead of our env layer.
+  env   lepjax ``env.step`` (5 physics steps + reward + one kinematics refresh each).
+  bare  ``lax.scan(vmap(mjx.step))`` on the same model with random policy torques in ctrl: no reward,
+        no kinematics refresh. env/bare = overhead of our env layer.
   C     plain MuJoCo (``mujoco.rollout``, one thread per core, persistent pool), open-loop random
-        torques (it cannot recompute gravity compensation each step). MJX/C compares env against it.
-  bare and C run by default with gravity switched off in the model (``--baseline-gravity zero``):
-  that stands in for the env's gravity compensation, so all three lines see the same kind of motion
-  (with gravity on and no compensation the arm falls onto its limits / the table and the constraint
-  solver works harder than in the env). TASK:contact (tasks with the table) starts every env with
+        policy torques. MJX/C compares env against it.
+  The model does the gravity compensation itself (gravcomp through the actuators), so bare and C
+  see the same gravity-compensated arm as env (``--baseline-gravity model``, the default).
+  ``--baseline-gravity zero`` switches gravity off instead (how the lines were run before the model
+  had gravcomp, commits up to 201960f). TASK:contact (tasks with the table) starts every env with
   the tip resting on the table instead of 0.17 m above it.
 Reported: control steps/s = B * steps / time (median of ``--repeats``), physics steps/s (x5), compile s
 (``jit(...).lower().compile()`` wall time; a persistent-cache hit is flagged, its time is a load).
@@ -118,13 +118,12 @@ _MODELS = {}
 
 
 def baseline_models(env, gravity):
-    """(mj_model, mjx_model) for the bare-MJX and C lines. gravity="zero": the env's model with
-    gravity switched off, so that open-loop random torques move the arm as the env's gravity-
-    compensated arm moves (same limit hits and table contacts; the same dynamics cost, since
-    MuJoCo computes the bias forces either way). gravity="on": the env's model unchanged (the arm
-    falls onto its joint limits / the table, so the solver works harder than in the env)."""
-    if gravity == "on":
+    """(mj_model, mjx_model) for the bare-MJX and C lines. gravity="model": the env's model (its
+    gravcomp holds the arm as in the env). gravity="zero": that model with gravity switched off."""
+    if gravity == "model":
         return env.mj_model, env.mjx_model
+    if gravity != "zero":
+        raise ValueError(f"unknown baseline gravity {gravity!r}; expected 'model' or 'zero'")
     if env.task not in _MODELS:
         m = copy.deepcopy(env.mj_model)
         m.opt.gravity[:] = 0.0
@@ -132,7 +131,7 @@ def baseline_models(env, gravity):
     return _MODELS[env.task]
 
 
-def bare_program(env, batch, chunk, gravity="zero"):
+def bare_program(env, batch, chunk, gravity="model"):
     """jit(data, key, n_chunks) -> data: 5 * chunk ``mjx.step`` per chunk, ctrl = random torques."""
     m = baseline_models(env, gravity)[1]
     scale = jnp.asarray(C.ACTION_TORQUE_SCALE, jnp.float32)
@@ -155,7 +154,8 @@ def bare_program(env, batch, chunk, gravity="zero"):
 
 def contact_qpos(env):
     """A joint configuration with the tip resting on the table, found with plain MuJoCo: gravity
-    compensation plus a 10 N Jacobian-transpose push down from the home pose for 2 s."""
+    compensation (the model's own gravcomp, if it has it) plus a 10 N Jacobian-transpose push down
+    from the home pose for 2 s."""
     m = env.mj_model
     d = mujoco.MjData(m)
     d.qpos[:] = C.HOME_QPOS
@@ -165,7 +165,7 @@ def contact_qpos(env):
     for _ in range(1000):
         mujoco.mj_jacSite(m, d, jp, jr, site)
         f = np.array([0.0, 0.0, -10.0]) - 20.0 * (jp @ d.qvel)
-        d.ctrl[:] = d.qfrc_bias + jp.T @ f - 2.0 * d.qvel
+        d.ctrl[:] = d.qfrc_bias - d.qfrc_gravcomp + jp.T @ f - 2.0 * d.qvel
         mujoco.mj_step(m, d)
     if d.ncon < 1:
         raise RuntimeError("could not find a contact configuration")
@@ -459,9 +459,9 @@ def main(argv=None):
                     help="batches for the bare-MJX line (default: all; empty: none)")
     ap.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
                     help="plain MuJoCo C line (mujoco.rollout)")
-    ap.add_argument("--baseline-gravity", choices=["zero", "on"], default="zero",
-                    help="bare-MJX and C lines: zero gravity (stands in for the env's gravity compensation)"
-                         " or the env's gravity with no compensation")
+    ap.add_argument("--baseline-gravity", choices=["model", "zero"], default="model",
+                    help="bare-MJX and C lines: the env's model (gravity compensated by its gravcomp)"
+                         " or zero gravity")
     ap.add_argument("--c-max-elems", type=int, default=4_000_000, help="cap on B x physics steps per C call")
     ap.add_argument("--nthread", type=int, default=os.cpu_count(), help="C baseline threads")
     ap.add_argument("--compile-workers", type=int, default=1,

@@ -52,6 +52,32 @@ def test_mjcf_loads_with_documented_limits_and_masses(xml):
     assert colliders == (["table_top", "tip"] if xml == A.TABLE_XML else ["tip"])
 
 
+@pytest.mark.parametrize("xml", [A.FREE_XML, A.TABLE_XML])
+def test_mjcf_gravity_compensation_and_solver_settings(xml):
+    """g(q) comes from MuJoCo's gravcomp on every body a joint moves, through the actuators, and the
+    sum is clamped at the torque limits; one Newton iteration (no MJX while_loop: README "Solver")."""
+    m = mujoco.MjModel.from_xml_path(str(xml))
+    moving = np.asarray(A.ArmModel(table=xml == A.TABLE_XML).subtree_mass).sum(0) > 0
+    np.testing.assert_array_equal(m.body_gravcomp, moving.astype(float))
+    assert m.jnt_actgravcomp.all() and m.jnt_actfrclimited.all()
+    np.testing.assert_allclose(m.jnt_actfrcrange, np.stack([-C.TORQUE_LIMITS, C.TORQUE_LIMITS], -1))
+    assert (m.opt.solver, m.opt.iterations) == (mujoco.mjtSolver.mjSOL_NEWTON, 1)
+
+
+def test_joint_torque_is_policy_plus_gravity():
+    """Saturated actions: the joint torque MJX applies is clip(scale a + g(q), +-limits) (plain MuJoCo's g)."""
+    env, reset, step, _ = jitted("reach")
+    p = params_of("reach")
+    _, s = reset(jax.random.PRNGKey(4), p)
+    ref = PlainArm(env)
+    for a in (np.ones(7), -np.ones(7)):
+        ref.set_state(np.asarray(s.data.qpos, np.float64), np.zeros(7))
+        expected = ref.torque(a)
+        assert np.abs(ref.gravity(ref.data.qpos)).max() > 1.0  # gravity matters at this pose
+        first = np.asarray(jax.jit(lambda d, a: env.physics_step(d, a).qfrc_actuator)(s.data, jnp.asarray(a, jnp.float32)))
+        np.testing.assert_allclose(first, expected, atol=1e-3, rtol=1e-5)
+
+
 def test_table_only_in_contact_tasks():
     for name in KUKA:
         env = make(name)

@@ -2,8 +2,10 @@
 
 Observation (17,), the same in every task (paper Sec. IV-A): joint positions (7) [rad], joint
 velocities (7) [rad/s], contact force on the tip in the world frame (3) [N, +z = table pushes up].
-Action (7,) in [-1, 1]; commanded torque tau = clip(ACTION_TORQUE_SCALE * a + g(q), +-TORQUE_LIMITS),
-with g(q) recomputed every physics step (as the KUKA controller adds it on board).
+Action (7,) in [-1, 1]; joint torque tau = clip(ACTION_TORQUE_SCALE * a + g(q), +-TORQUE_LIMITS), with
+g(q) recomputed every physics step (as the KUKA controller adds it on board). The MJCF does the g(q)
+and the clip inside MuJoCo (gravcomp through the actuators, robots/kuka_lwr/README.md "Control"):
+one kinematics pass per physics step instead of two.
 """
 import jax
 import jax.numpy as jnp
@@ -60,14 +62,13 @@ class KukaEnv:
         T.validate_params(self.task, params)
 
     # -- physics -------------------------------------------------------------------------------------
-    def torque(self, d: mjx.Data, action: jax.Array) -> jax.Array:
-        """Commanded joint torque (7,) N m for ``action`` at the configuration of ``d`` (kinematics done)."""
-        return jnp.clip(self._scale * action + A.gravity_torque(self.arm, d), -self._limits, self._limits)
+    def policy_torque(self, action: jax.Array) -> jax.Array:
+        """The policy part of the torque, (7,) N m, written to ``ctrl``; MuJoCo adds g(q) and clips."""
+        return jnp.clip(self._scale * action, -self._limits, self._limits)
 
     def physics_step(self, d: mjx.Data, action: jax.Array) -> mjx.Data:
         """One 2 ms physics step with the action held; gravity compensation of the current q."""
-        d = mjx.kinematics(self.mjx_model, d)
-        return mjx.step(self.mjx_model, d.replace(ctrl=self.torque(d, action)))
+        return mjx.step(self.mjx_model, d.replace(ctrl=self.policy_torque(action)))
 
     def _measure(self, d: mjx.Data, t, prev_pos) -> KukaState:
         pos = A.ee_position(self.arm, d)
@@ -122,6 +123,6 @@ class KukaEnv:
             "ee_vel": new.ee_vel,
             "tilt": new.tilt,
             "force": new.force,
-            "torque": d.ctrl,  # N m commanded in the last physics step
+            "torque": d.qfrc_actuator,  # N m on the joints in the last physics step (policy + g(q), clipped)
         }
         return obs, new, r, terminated | truncated, info

@@ -1,13 +1,12 @@
 """The same control law on plain MuJoCo (C, float64), to check the MJX environment against it.
 
-``PlainArm(env)`` steps ``env.mj_model`` with tau = clip(ACTION_TORQUE_SCALE * a + g(q)), g(q) from
-MuJoCo's own gravity compensation (``body_gravcomp = 1`` on a twin model, ``qfrc_gravcomp``), five
-physics steps per action, and reads the tip force with ``mj_contactForce`` in the world frame.
+``PlainArm(env)`` steps ``env.mj_model`` with ctrl = clip(ACTION_TORQUE_SCALE * a) (the model adds
+MuJoCo's gravity compensation through the actuators and clips the sum), five physics steps per
+action, and reads the tip force with ``mj_contactForce`` in the world frame.
 """
 import mujoco
 import numpy as np
 
-from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
 
 
@@ -15,11 +14,7 @@ class PlainArm:
     def __init__(self, env):
         self.model = env.mj_model
         self.data = mujoco.MjData(self.model)
-        spec = mujoco.MjSpec.from_file(str(A.TABLE_XML if env.has_table else A.FREE_XML))
-        for body in spec.bodies:
-            body.gravcomp = 1.0
-        self._grav_model = spec.compile()
-        self._grav_data = mujoco.MjData(self._grav_model)
+        self._grav_data = mujoco.MjData(self.model)
         self.tip = self.model.geom("tip").id
         self.ee = self.model.site("ee").id
 
@@ -29,21 +24,26 @@ class PlainArm:
         mujoco.mj_forward(self.model, self.data)
 
     def gravity(self, qpos):
+        """g(q), (7,) N m: MuJoCo's gravity compensation (``qfrc_gravcomp``) at ``qpos``."""
         self._grav_data.qpos[:] = qpos
-        mujoco.mj_forward(self._grav_model, self._grav_data)
+        mujoco.mj_forward(self.model, self._grav_data)
         return self._grav_data.qfrc_gravcomp.copy()
 
     def torque(self, action):
+        """The joint torque clip(scale a + g(q), +-limits) at the current state, (7,) N m, computed here."""
         tau = C.ACTION_TORQUE_SCALE * np.clip(action, -1, 1) + self.gravity(self.data.qpos)
         return np.clip(tau, -C.TORQUE_LIMITS, C.TORQUE_LIMITS)
 
     def step(self, action):
-        """One control step (CONTROL_SUBSTEPS physics steps); returns the last commanded torque."""
+        """One control step (CONTROL_SUBSTEPS physics steps); returns the joint torque of the last one,
+        checked against ``torque()`` (the model's gravcomp/clamp must give the stated control law)."""
         for _ in range(C.CONTROL_SUBSTEPS):
-            tau = self.torque(action)
-            self.data.ctrl[:] = tau
+            expected = self.torque(action)
+            self.data.ctrl[:] = np.clip(C.ACTION_TORQUE_SCALE * np.clip(action, -1, 1), -C.TORQUE_LIMITS, C.TORQUE_LIMITS)
             mujoco.mj_step(self.model, self.data)
-        return tau
+            if not np.allclose(self.data.qfrc_actuator, expected, atol=1e-6 * C.TORQUE_LIMITS.max()):
+                raise AssertionError(f"model torque {self.data.qfrc_actuator} != clip(scale a + g(q)) {expected}")
+        return self.data.qfrc_actuator.copy()
 
     def tip_force_world(self):
         """Sum over tip contacts of the force the other geom exerts on the tip, world frame (3,) N."""
