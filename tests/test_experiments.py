@@ -107,3 +107,29 @@ def test_results_verdicts_follow_the_confidence_intervals():
     assert "parity: reproduced" in v
     nothing = {k: {**r, "fraction_solved": 0.0} for k, r in stats.items()}
     assert _kuka_row("fig4", nothing)[1].startswith("inconclusive")
+
+
+def test_groups_compiled_ahead_are_not_compiled_again(tmp_path):
+    """``compare._precompile`` fills the programs' jit caches: the run then neither compiles a large
+    program nor loads one from the persistent cache."""
+    import jax
+
+    from lepjax._config import CACHE_EVENTS
+
+    cfg = compare.preset("fig3", "tiny", **ONLY_GAUSS)
+    prepared = compare._prepare(cfg, "ddpg_gaussian")
+    compare._precompile(cfg, [prepared])
+    assert prepared.compiled.result() is True
+    long_compiles = []
+
+    def listen(event, duration, **_):
+        if event == "/jax/core/compile/backend_compile_duration" and duration > 1.0:
+            long_compiles.append(duration)
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    hits = CACHE_EVENTS["hits"]
+    try:
+        assert compare.run_group(cfg, tmp_path, "ddpg_gaussian", verbose=False, prepared=prepared)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    assert long_compiles == [] and CACHE_EVENTS["hits"] == hits

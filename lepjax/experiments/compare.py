@@ -16,10 +16,18 @@ files used), ``pipeline/`` (the continuous-learning pipeline that provides LEP1 
 data), ``groups/<name>.npz`` (curves of a finished group), ``ckpt/<name>.npz`` + ``.json`` (the
 state of an unfinished group after its last chunk). Resuming gives the numbers of an uninterrupted
 run: the chunks are the same jitted program on the same state (tested).
+
+Compilation: before the first group runs, every unfinished group's init and chunk programs are
+traced (one background thread: tracing holds the GIL) and compiled (``COMPILE_WORKERS`` threads),
+so later groups compile while earlier ones train; an ahead-of-time compile fills the program's jit
+cache, so the run finds it ready. (On more than one device the sharded programs compile at their
+first call instead.)
 """
+import concurrent.futures
 import dataclasses
 import io
 import json
+import threading
 import time
 from pathlib import Path
 
@@ -41,6 +49,7 @@ SIGMA_GRID = (0.05, 0.1, 0.2, 0.3, 0.5)  # SPEC section 6: Gaussian, OU (and pin
 H_GRID = (10, 25, 50, 100)  # SPEC section 6: LEP window lengths (suggested)
 PAPER_INSTANCES = {"fig3": 6, "fig4": 6, "fig5": 18, "fig6": 50, "fig7": 50}  # paper Figs. 3-7
 PAPER_SEEDS = 3  # SPEC section 6: at least 3 seeds per instance (the paper never says)
+COMPILE_WORKERS = lep_pipeline.COMPILE_WORKERS  # threads compiling groups ahead of their run
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,18 +211,97 @@ def _group_setup(config: CompareConfig, group: str, model=None):
     return agent, acfg, env, trainer, keys, inst, hp, (v_of, i_of, s_of)
 
 
-def run_group(config: CompareConfig, run_dir: Path, group: str, *, model=None, max_chunks=None, verbose=True):
+@dataclasses.dataclass
+class _Prepared:
+    """One group's setup and its two lane-parallel programs (kept, so their jit caches are reused)."""
+    agent: object
+    acfg: object
+    env: object
+    trainer: object
+    args: tuple  # (keys, instances, hparams), stacked over lanes
+    lanes: tuple  # (value, instance, seed) index of every lane
+    init: sharding.LaneParallel
+    chunk: sharding.LaneParallel
+    compiled: concurrent.futures.Future = None  # set by _precompile
+
+
+def _prepare(config: CompareConfig, group: str, model=None) -> _Prepared:
+    agent, acfg, env, trainer, keys, inst, hp, lanes = _group_setup(config, group, model)
+    init = sharding.lane_parallel(trainer.init, keep_padded=False)
+    chunk = sharding.lane_parallel(trainer.train_chunk, static_argnums=1, keep_padded=False)
+    return _Prepared(agent, acfg, env, trainer, (keys, inst, hp), lanes, init, chunk)
+
+
+def _n_cycles(config, acfg):
+    return config.chunk_evals * acfg.cycles_per_eval
+
+
+def _precompile(config: CompareConfig, prepared: list, workers: int = COMPILE_WORKERS) -> None:
+    """Trace (one background thread) and compile (``workers`` threads) the init and chunk programs of
+    every ``_Prepared`` in order; each gets a ``compiled`` Future that is done when both are. One
+    device only: lowering from abstract shapes matches the unsharded call (tested)."""
+    if not prepared or prepared[0].init.n_devices > 1:
+        return
+    pool = concurrent.futures.ThreadPoolExecutor(max(1, workers), thread_name_prefix="lepjax-compile")
+    for p in prepared:
+        p.compiled = concurrent.futures.Future()
+
+    def trace_all():
+        for p in prepared:
+            try:
+                lowered = [p.init.lower(*p.args)]  # on the arguments as the call places them
+                placed = lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=p.chunk.sharding)  # noqa: E731
+                state = jax.tree.map(placed, jax.eval_shape(p.init.jitted, *p.args))
+                lowered.append(p.chunk.jitted.lower(state, _n_cycles(config, p.acfg)))
+            except BaseException as e:  # noqa: BLE001  (the run then compiles, and raises, itself)
+                p.compiled.set_exception(e)
+                continue
+            jobs = [pool.submit(lw.compile) for lw in lowered]
+            _chain(jobs, p.compiled)
+        pool.shutdown(wait=False)
+
+    threading.Thread(target=trace_all, name="lepjax-trace", daemon=True).start()
+
+
+def _chain(jobs, future):
+    """Complete ``future`` once every job in ``jobs`` is done (with the first error, if any)."""
+    left = [len(jobs)]
+    lock = threading.Lock()
+
+    def done(job):
+        with lock:
+            left[0] -= 1
+            last = left[0] == 0
+        if last:
+            errors = [j.exception() for j in jobs if j.exception() is not None]
+            if errors:
+                future.set_exception(errors[0])
+            else:
+                future.set_result(True)
+
+    for j in jobs:
+        j.add_done_callback(done)
+
+
+def run_group(config: CompareConfig, run_dir: Path, group: str, *, model=None, max_chunks=None, verbose=True,
+              prepared: _Prepared = None):
     """Train one group (resuming from its checkpoint); write ``groups/<group>.npz``. ``max_chunks``:
     stop after that many chunks in this call (as an interruption would), leaving the checkpoint.
-    Returns True when the group is finished."""
+    ``prepared``: its setup from ``_prepare`` (possibly compiling in the background). Returns True
+    when the group is finished."""
     out = run_dir / "groups" / f"{group}.npz"
     if out.exists():
         return True
-    agent, acfg, env, trainer, keys, inst, hp, (v_of, i_of, s_of) = _group_setup(config, group, model)
-    n_cycles = config.chunk_evals * acfg.cycles_per_eval
+    p = _prepare(config, group, model) if prepared is None else prepared
+    if p.compiled is not None:
+        try:
+            p.compiled.result()
+        except BaseException:  # noqa: BLE001  (compiled again below, where the error surfaces)
+            pass
+    agent, acfg, env, trainer, init, chunk = p.agent, p.acfg, p.env, p.trainer, p.init, p.chunk
+    (keys, inst, hp), (v_of, i_of, s_of) = p.args, p.lanes
+    n_cycles = _n_cycles(config, acfg)
     n_chunks = acfg.n_evals // config.chunk_evals
-    init = sharding.lane_parallel(trainer.init, keep_padded=False)
-    chunk = sharding.lane_parallel(trainer.train_chunk, static_argnums=1, keep_padded=False)
     ckpt, ckpt_meta = run_dir / "ckpt" / f"{group}.npz", run_dir / "ckpt" / f"{group}.json"
     done = 0
     if ckpt_meta.exists():
@@ -257,14 +345,22 @@ def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True) -> dic
             diff = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
             raise ValueError(f"compare: {run_dir} holds a run of another config (fields {diff} differ); "
                              "use another directory")
-    status, leps = {}, {}
+    status, leps, models = {}, {}, {}
+    todo = [g for g in config.groups() if not (run_dir / "groups" / f"{g}.npz").exists()]
+    # groups without an LEP compile while the pipeline (and the LEPs) are trained; then the LEP groups
+    prepared = {g: _prepare(config, g) for g in todo if not g.startswith("lep")}
+    _precompile(config, list(prepared.values()))
     for group in config.groups():
-        model = None
         if group.startswith("lep"):
-            model, leps[group] = lep_model(config, run_dir, int(group[5:]), verbose)
-        if not cfg_path.exists():
-            _write_config(config, cfg_path, leps)
-        status[group] = run_group(config, run_dir, group, model=model, max_chunks=max_chunks, verbose=verbose)
+            models[group], leps[group] = lep_model(config, run_dir, int(group[5:]), verbose)
+    if not cfg_path.exists():
+        _write_config(config, cfg_path, leps)
+    lep_groups = {g: _prepare(config, g, models[g]) for g in todo if g.startswith("lep")}
+    _precompile(config, list(lep_groups.values()))
+    prepared.update(lep_groups)
+    for group in config.groups():
+        status[group] = run_group(config, run_dir, group, model=models.get(group), max_chunks=max_chunks,
+                                  verbose=verbose, prepared=prepared.get(group))
         if max_chunks is not None and not status[group]:
             break
     _write_config(config, cfg_path, leps)

@@ -50,7 +50,8 @@ raises ``StageConfigError`` before any stage runs (``plan`` is checked first). A
 the stage's done.json, then the rest of its folder. ``plan(config, out_dir)`` tells what would run.
 
 Compilation. The MJX programs (PPO / DDPG training, the trajectory rollouts) of every stage that will
-run are traced and compiled in two background threads from the start (``precompile``), overlapping
+run are traced (one background thread) and compiled (``COMPILE_WORKERS`` more) from the start
+(``precompile``), overlapping
 with each other and with the earlier stages; a stage's ``compile_s`` is the time it still waited.
 They are cached in-process (``_PROGRAMS``) by everything that shapes them, so a stage rerun in the
 same process (e.g. after a deleted done.json) does not recompile; the LEP params are an argument of
@@ -350,6 +351,11 @@ def _progress(iterable, total, desc, verbose):
     return tqdm(iterable, total=total, desc=desc, leave=True, mininterval=2.0)
 
 
+# Threads compiling programs ahead of their use (ours): XLA compiles one program on about one core,
+# so two keep both cores of a laptop-class CPU busy while a third thread traces (BENCHMARKS.md,
+# "Wall time of the quick preset").
+COMPILE_WORKERS = 2
+
 _PROGRAMS = {}
 """In-process cache of compiled programs: key -> compiled callable, or a Future while a background
 compilation (``_precompile``) is under way (see the module docstring)."""
@@ -385,7 +391,7 @@ def _precompile(specs, opts):
             todo.append((fut, lower))
     if not todo:
         return
-    pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="lepjax-compile")
+    pool = concurrent.futures.ThreadPoolExecutor(COMPILE_WORKERS, thread_name_prefix="lepjax-compile")
 
     def compile_one(fut, lowered):
         try:
@@ -875,7 +881,7 @@ def run_pipeline(config: PipelineConfig, out_dir, *, force: bool = False, redo=(
     stage. ``compiler_options``: XLA options for the MJX programs (e.g. ``CPU_FAST_COMPILE`` halves
     CPU compile time for tiny runs; results agree to float rounding); recorded, not part of the
     stage configs. ``precompile``: trace and compile the MJX programs of every stage that will run in
-    two background threads from the start (``_precompile``), so compilation overlaps with tracing and
+    background threads from the start (``_precompile``), so compilation overlaps with tracing and
     with the earlier stages; a stage's ``compile_s`` is then the time it still had to wait.
     Returns a PipelineResult; also writes ``out_dir/pipeline.json`` (the table's data)."""
     if not isinstance(config, PipelineConfig):
