@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import platform
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -78,15 +77,7 @@ class VariantEnv(KukaEnv):
 
 
 def time_program(env, batch, start, args):
-    if start == "contact":  # the resting configuration of the shipped model (its ctrl adds g(q) itself)
-        q = B.contact_qpos(KukaEnv(env.task))
-        orig, B.contact_qpos = B.contact_qpos, lambda _env: q
-        try:
-            host = B.init_states(env, batch, start)
-        finally:
-            B.contact_qpos = orig
-    else:
-        host = B.init_states(env, batch, start)
+    host = B.init_states(env, batch, start)  # contact_qpos works with or without the model's gravcomp
     states, params = jax.device_put(host)
     prog = B.env_program(env, batch, args.chunk)
     key = jax.random.PRNGKey(1)
@@ -98,12 +89,7 @@ def time_program(env, batch, start, args):
     jax.block_until_ready(compiled(states, params, key, 2))
     per_chunk = max((time.perf_counter() - t0) / 2, 1e-6)
     n = int(np.clip(args.target_s / per_chunk, 1, args.max_chunks))
-    times = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(compiled(states, params, key, n))
-        times.append(time.perf_counter() - t0)
-    t = statistics.median(times)
+    t, times, out = B._time_calls(lambda n_chunks, _: compiled(states, params, key, n_chunks), n, args.repeats)
     steps = n * args.chunk
     return {
         "variant": env.variant, "task": env.task, "start": start, "batch": batch,

@@ -246,6 +246,14 @@ def _precompile(config: CompareConfig, prepared: list, workers: int = COMPILE_WO
     for p in prepared:
         p.compiled = concurrent.futures.Future()
 
+    def compile_all(p, lowered):
+        try:
+            for lw in lowered:
+                lw.compile()
+            p.compiled.set_result(True)
+        except BaseException as e:  # noqa: BLE001  (the run then compiles, and raises, itself)
+            p.compiled.set_exception(e)
+
     def trace_all():
         for p in prepared:
             try:
@@ -256,31 +264,10 @@ def _precompile(config: CompareConfig, prepared: list, workers: int = COMPILE_WO
             except BaseException as e:  # noqa: BLE001  (the run then compiles, and raises, itself)
                 p.compiled.set_exception(e)
                 continue
-            jobs = [pool.submit(lw.compile) for lw in lowered]
-            _chain(jobs, p.compiled)
+            pool.submit(compile_all, p, lowered)
         pool.shutdown(wait=False)
 
     threading.Thread(target=trace_all, name="lepjax-trace", daemon=True).start()
-
-
-def _chain(jobs, future):
-    """Complete ``future`` once every job in ``jobs`` is done (with the first error, if any)."""
-    left = [len(jobs)]
-    lock = threading.Lock()
-
-    def done(job):
-        with lock:
-            left[0] -= 1
-            last = left[0] == 0
-        if last:
-            errors = [j.exception() for j in jobs if j.exception() is not None]
-            if errors:
-                future.set_exception(errors[0])
-            else:
-                future.set_result(True)
-
-    for j in jobs:
-        j.add_done_callback(done)
 
 
 def run_group(config: CompareConfig, run_dir: Path, group: str, *, model=None, max_chunks=None, verbose=True,
