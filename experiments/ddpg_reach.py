@@ -219,6 +219,8 @@ def main(argv=None):
     ap.add_argument("--eval-every", type=int, default=10_000, help="env steps per chunk / curve point")
     ap.add_argument("--periods-per-chunk", type=int, default=1)
     ap.add_argument("--eval-episodes", type=int, default=10)
+    ap.add_argument("--num-envs", type=int, default=1, help="envs per lane stepped together (DDPGConfig.num_envs)")
+    ap.add_argument("--train-steps", type=int, default=50, help="gradient steps per cycle (Baselines: 50)")
     ap.add_argument("--replay", type=int, default=None, help="replay capacity (default min(1e6, max-steps))")
     ap.add_argument("--seed", type=int, default=0, help="lane keys")
     ap.add_argument("--instance-seed", type=int, default=2019, help="task instances")
@@ -255,7 +257,8 @@ def main(argv=None):
         raise SystemExit("no noise settings")
     noise = make_gaussian_or_ou(env.action_size)
     cfg = ddpg.make_config("baselines", exploration=noise, replay_capacity=replay_cap, total_steps=args.max_steps,
-                           eval_every=args.eval_every, eval_episodes=args.eval_episodes)
+                           eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                           num_envs=args.num_envs, train_steps=args.train_steps)
     lanes, hps, keys = [], [], []
     base = jax.random.key(args.seed)
     for si, st in enumerate(settings):
@@ -273,12 +276,12 @@ def main(argv=None):
 
     trainer = ddpg.make_train(cfg, env)
     n_cycles = cfg.cycles_per_eval * args.periods_per_chunk
-    chunk_steps = n_cycles * cfg.rollout_steps
+    chunk_steps = n_cycles * cfg.cycle_steps
     init_j = jax.jit(jax.vmap(trainer.init))
     chunk_j = jax.jit(jax.vmap(functools.partial(trainer.train_chunk, n_cycles=n_cycles)), donate_argnums=0)
     device = f"{jax.devices()[0].platform}: {jax.devices()[0].device_kind}"
     print(f"[ddpg_reach] {device}; {L} lanes = {len(settings)} settings x {args.instances} instances x "
-          f"{args.seeds} seeds; chunk {chunk_steps} steps; max {args.max_steps}; replay {replay_cap}", flush=True)
+          f"{args.seeds} seeds; {cfg.num_envs} envs/lane; chunk {chunk_steps} steps; max {args.max_steps}; replay {replay_cap}", flush=True)
     t0 = time.time()
     shape = jax.eval_shape(init_j, keys, env_params, hps)
     init_c = init_j.lower(keys, env_params, hps).compile()

@@ -3,7 +3,7 @@
 The buffer is a pytree of fixed-shape arrays, sized explicitly by ``capacity`` (Baselines DDPG
 ``Memory(limit=int(1e6))``), so it lives inside a jitted / vmapped training loop. ``add`` writes one
 transition at ``pos`` and advances it modulo the capacity (the oldest entry is overwritten once
-full); ``sample`` draws indices uniformly with replacement from the filled entries ``[0, size)``.
+full), ``add_batch`` writes several in order; ``sample`` draws indices uniformly with replacement from the filled entries ``[0, size)``.
 
 A transition stores ``terminated`` (a true terminal state: no bootstrapping) separately from
 ``truncated`` (a time limit: the target still bootstraps from ``next_obs``). ``next_obs`` must be the
@@ -89,6 +89,37 @@ def add(buf: ReplayBuffer, obs, action, reward, next_obs, terminated, truncated=
     )
 
 
+def add_batch(buf: ReplayBuffer, obs, action, reward, next_obs, terminated, truncated) -> ReplayBuffer:
+    """``buf`` with ``n`` transitions (obs, next_obs (n, obs_size); action (n, act_size); reward,
+    terminated, truncated (n,)) written at ``pos, ..., pos + n - 1`` (mod capacity), in order: the
+    same buffer as ``n`` calls of ``add``. Needs ``n <= capacity``."""
+    c = buf.capacity
+    obs = jnp.asarray(obs, jnp.float32)
+    action = jnp.asarray(action, jnp.float32)
+    next_obs = jnp.asarray(next_obs, jnp.float32)
+    n = obs.shape[0] if obs.ndim == 2 else -1
+    flat = (jnp.shape(reward), jnp.shape(terminated), jnp.shape(truncated))
+    if (obs.shape[1:] != buf.obs.shape[-1:] or next_obs.shape != obs.shape
+            or action.shape != (n,) + buf.action.shape[-1:] or flat != ((n,),) * 3):
+        raise ValueError(
+            f"replay.add_batch: expected obs/next_obs (n, {buf.obs.shape[-1]}), action (n, {buf.action.shape[-1]}) "
+            f"and reward/terminated/truncated (n,), got {obs.shape}, {next_obs.shape}, {action.shape}, {flat}"
+        )
+    if n > c:
+        raise ValueError(f"replay.add_batch: {n} transitions do not fit a buffer of capacity {c}")
+    idx = (buf.pos + jnp.arange(n, dtype=jnp.int32)) % c
+    return ReplayBuffer(
+        obs=buf.obs.at[idx].set(obs),
+        action=buf.action.at[idx].set(action),
+        reward=buf.reward.at[idx].set(jnp.asarray(reward, jnp.float32)),
+        next_obs=buf.next_obs.at[idx].set(next_obs),
+        terminated=buf.terminated.at[idx].set(jnp.asarray(terminated, bool)),
+        truncated=buf.truncated.at[idx].set(jnp.asarray(truncated, bool)),
+        pos=(buf.pos + n) % c,
+        size=jnp.minimum(buf.size + n, c),
+    )
+
+
 def sample(key, buf: ReplayBuffer, batch: int) -> Transitions:
     """``batch`` transitions drawn uniformly with replacement from the filled entries (O(batch)).
 
@@ -105,4 +136,4 @@ def sample(key, buf: ReplayBuffer, batch: int) -> Transitions:
     )
 
 
-__all__ = ["ReplayBuffer", "Transitions", "init", "add", "sample"]
+__all__ = ["ReplayBuffer", "Transitions", "init", "add", "add_batch", "sample"]

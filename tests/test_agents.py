@@ -88,6 +88,25 @@ def test_replay_validation():
         replay.add(replay.init(4, 2, 1), jnp.zeros(3), jnp.zeros(1), 0.0, jnp.zeros(3), False)
 
 
+def test_replay_add_batch_equals_sequential_adds():
+    rng = np.random.default_rng(0)
+    one, many = replay.init(5, 2, 1), replay.init(5, 2, 1)
+    for n in (3, 1, 4):  # the third batch wraps around the ring
+        o, a, o2 = (rng.normal(size=(n, d)).astype(np.float32) for d in (2, 1, 2))
+        r, term, trunc = rng.normal(size=n).astype(np.float32), rng.random(n) < 0.5, rng.random(n) < 0.5
+        many = jax.jit(replay.add_batch)(many, o, a, r, o2, term, trunc)
+        for i in range(n):
+            one = replay.add(one, o[i], a[i], r[i], o2[i], term[i], trunc[i])
+    assert int(many.pos) == 3 and int(many.size) == 5
+    _assert_trees_close(many, one, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="do not fit"):
+        replay.add_batch(replay.init(2, 2, 1), np.zeros((3, 2)), np.zeros((3, 1)), np.zeros(3), np.zeros((3, 2)),
+                         np.zeros(3, bool), np.zeros(3, bool))
+    with pytest.raises(ValueError, match=r"expected obs/next_obs \(n, 2\)"):
+        replay.add_batch(replay.init(4, 2, 1), np.zeros((3, 2)), np.zeros((3, 1)), np.zeros(2), np.zeros((3, 2)),
+                         np.zeros(3, bool), np.zeros(3, bool))
+
+
 # --------------------------------------------------------------------------- normaliser
 
 
@@ -292,6 +311,37 @@ def test_ddpg_noise_static_settings_come_from_the_env():
         if name in ("pink", "colored"):
             assert state.sequence.shape == (ENV.episode_length, 1)
     assert float(ddpg.make_hparams(ddpg.make_config("baselines")).noise.sigma) == pytest.approx(0.2)
+
+
+def test_ddpg_num_envs_steps_envs_together_in_order():
+    """E envs per lane: per-env state, E transitions per step written env by env into the ring, and
+    each env's stream continuous across steps (its next_obs is its next obs unless the episode ended)."""
+    E = 3
+    cfg = ddpg.make_config("baselines", exploration="ou", **{**TINY_DDPG, "replay_capacity": 300,
+                                                              "total_steps": 240, "eval_every": 120}, num_envs=E)
+    assert (cfg.cycle_steps, cfg.cycles_per_eval, cfg.n_cycles) == (60, 2, 4)
+    trainer = ddpg.make_train(cfg, ENV)
+    state = trainer.init(TINY_KEYS[0], _lane(TINY_PARAMS, 0), ddpg.make_hparams(cfg, noise={"sigma": 0.3}))
+    assert state.obs.shape == (E, 2) and state.t.shape == (E,) and all(x.shape[0] == E for x in jax.tree.leaves(state.noise_state))
+    state, m = jax.jit(trainer.train_chunk, static_argnums=1)(state, cfg.n_cycles)
+    n = cfg.total_steps
+    assert int(state.env_steps) == n == int(state.buffer.size) and int(state.grad_steps) == 4 * cfg.train_steps
+    assert np.all(np.isfinite(np.asarray(state.curve))) and m["episodes"].sum() == n // ENV.episode_length
+    b = replay.Transitions(*(np.asarray(getattr(state.buffer, f)[:n]).reshape((n // E, E) + getattr(
+        state.buffer, f).shape[1:]) for f in ("obs", "action", "reward", "next_obs", "terminated", "truncated")))
+    ended = b.terminated | b.truncated
+    assert ended[ENV.episode_length - 1].all() and ended.sum() == n // ENV.episode_length
+    cont = ~ended[:-1]
+    np.testing.assert_array_equal(b.next_obs[:-1][cont], b.obs[1:][cont])
+    np.testing.assert_array_equal(b.obs[ENV.episode_length], b.obs[0])  # the reset start
+    assert np.abs(b.action[:, 0] - b.action[:, 1]).max() > 1e-3  # each env has its own noise
+    np.testing.assert_allclose(np.asarray(state.obs_rms.mean), b.obs.reshape(n, 2).mean(0), rtol=1e-3, atol=1e-4)
+    with pytest.raises(ValueError, match="param_noise.*num_envs 2"):
+        ddpg.make_config("baselines", num_envs=2)
+    with pytest.raises(ValueError, match="rollout_steps \\* num_envs"):
+        ddpg.make_config("baselines", exploration="ou", num_envs=3, eval_every=1000, total_steps=2000)
+    with pytest.raises(ValueError, match="num_envs"):
+        ddpg.make_config("baselines", exploration="ou", num_envs=0)
 
 
 def test_ddpg_presets_and_validation():

@@ -19,8 +19,13 @@ Chunked (notebooks, progress bars, checkpoints, resume)::
 What a cycle does (Baselines ``ddpg/training.py``): ``rollout_steps`` (100) env steps with the
 behaviour policy, each stored in the replay ring and folded into the observation statistics, then
 ``train_steps`` (50) gradient steps, each followed by a soft target update. Every ``eval_every`` env
-steps (a multiple of ``rollout_steps``) ``eval_episodes`` noise-free episodes give one point of the
-curve. One environment per lane (Baselines' default), wrapped in ``lepjax.envs.AutoReset``.
+steps (a multiple of ``rollout_steps * num_envs``) ``eval_episodes`` noise-free episodes give one point
+of the curve. One environment per lane by default (Baselines' default), wrapped in
+``lepjax.envs.AutoReset``; ``num_envs`` E > 1 steps E environments of the lane's task instance together
+(Baselines ``VecEnv``): a cycle then collects ``rollout_steps * E`` transitions before its
+``train_steps`` gradient steps, each env with its own noise state (reset at its own episode starts).
+``total_steps`` and ``eval_every`` count transitions over all E envs. E > 1 trades gradient steps per
+transition for parallel physics (a GPU runs E x lanes envs per step at about the latency of one).
 
 Choices (all from Baselines unless marked):
   * Networks: actor obs -> hidden (LayerNorm + ReLU) -> tanh; critic with the action concatenated
@@ -95,10 +100,11 @@ class DDPGConfig:
     critic_action_layer: int = 1  # critic layer whose input gets the action appended (0 = with the obs)
     batch_size: int = 64
     replay_capacity: int = 1_000_000  # sized explicitly (Baselines Memory(limit=int(1e6)))
-    rollout_steps: int = 100  # Baselines nb_rollout_steps
+    rollout_steps: int = 100  # Baselines nb_rollout_steps (steps of all num_envs envs)
+    num_envs: int = 1  # envs per lane stepped together (Baselines VecEnv nenvs; its default 1)
     train_steps: int = 50  # Baselines nb_train_steps
     total_steps: int = 1_024_000  # env steps per lane (Baselines: 500 epochs x 20 x 100 = 1e6; ours: 20 x 51_200)
-    eval_every: int = 51_200  # env steps between curve points (multiple of rollout_steps); ours: the
+    eval_every: int = 51_200  # env steps between curve points (multiple of cycle_steps); ours: the
     # smallest grid shared with PPO (51_200 = 512 DDPG cycles = 25 ppo2 updates of 2048 steps)
     eval_episodes: int = 10  # noise-free episodes per curve point; ours
     exploration: Union[str, NoiseProcess] = "param_noise"
@@ -117,17 +123,20 @@ class DDPGConfig:
         cal = self.critic_action_layer
         if isinstance(cal, bool) or not isinstance(cal, int) or not 0 <= cal <= len(self.hidden):
             raise ValueError(f"{WHO}: critic_action_layer must be an int in [0, {len(self.hidden)}], got {cal!r}")
-        for name in ("batch_size", "replay_capacity", "rollout_steps", "train_steps", "total_steps",
+        for name in ("batch_size", "replay_capacity", "rollout_steps", "num_envs", "train_steps", "total_steps",
                      "eval_every", "eval_episodes", "param_noise_interval"):
             common.positive_int(WHO, name, getattr(self, name))
         if self.replay_capacity < self.batch_size:
             raise ValueError(
                 f"{WHO}: replay_capacity {self.replay_capacity} is smaller than batch_size {self.batch_size}"
             )
-        if self.eval_every % self.rollout_steps:
+        if self.eval_every % self.cycle_steps:
             raise ValueError(
-                f"{WHO}: eval_every {self.eval_every} must be a multiple of rollout_steps {self.rollout_steps}"
+                f"{WHO}: eval_every {self.eval_every} must be a multiple of rollout_steps * num_envs "
+                f"= {self.rollout_steps} * {self.num_envs}"
             )
+        if self.replay_capacity < self.num_envs:
+            raise ValueError(f"{WHO}: replay_capacity {self.replay_capacity} is smaller than num_envs {self.num_envs}")
         if self.total_steps % self.eval_every:
             raise ValueError(
                 f"{WHO}: total_steps {self.total_steps} must be a multiple of eval_every {self.eval_every}"
@@ -143,18 +152,28 @@ class DDPGConfig:
         static = dict(self.noise_static) if not isinstance(self.noise_static, dict) else self.noise_static
         object.__setattr__(self, "noise_static", tuple(sorted(static.items())))
         common.positive_float(WHO, "obs_clip", self.obs_clip)
+        if self.num_envs > 1 and self.noise_name == "param_noise":
+            raise ValueError(
+                f"{WHO}: exploration 'param_noise' adapts one perturbed actor per lane and needs num_envs 1, "
+                f"got num_envs {self.num_envs}; use an action-noise process (gaussian, ou, pink, ...)"
+            )
 
     @property
     def noise_name(self) -> str:
         return self.exploration if isinstance(self.exploration, str) else self.exploration.name
 
     @property
+    def cycle_steps(self) -> int:
+        """Transitions collected per cycle: rollout_steps * num_envs."""
+        return self.rollout_steps * self.num_envs
+
+    @property
     def cycles_per_eval(self) -> int:
-        return self.eval_every // self.rollout_steps
+        return self.eval_every // self.cycle_steps
 
     @property
     def n_cycles(self) -> int:
-        return self.total_steps // self.rollout_steps
+        return self.total_steps // self.cycle_steps
 
     @property
     def n_evals(self) -> int:
@@ -237,8 +256,8 @@ class DDPGState:
     critic_opt: Any
     obs_rms: normalize.RunningMeanStd
     buffer: replay.ReplayBuffer
-    env_state: Any
-    obs: jax.Array  # current raw observation
+    env_state: Any  # per env: leading axis (num_envs,) when num_envs > 1 (also obs, t, noise_state,
+    obs: jax.Array  # current raw observation                       episode_return)
     t: jax.Array  # step within the current episode (int32)
     noise_state: Any
     behaviour_actor: Any  # perturbed actor (param_noise) or None
@@ -350,6 +369,14 @@ def make_train(config: DDPGConfig, env) -> Trainer:
     use_param_noise = noise.name == "param_noise"
     train_env = common.auto_reset(env)
     n_critic_layers = len(config.hidden) + 1
+    E = config.num_envs
+
+    def per_env(fn):
+        """``fn`` of one env's arrays, vmapped over the env axis of every argument when E > 1."""
+        return fn if E == 1 else jax.vmap(fn)
+
+    def env_keys(key):
+        return key if E == 1 else jax.random.split(key, E)
 
     def norm(rms, obs):
         if not config.normalize_obs:
@@ -371,18 +398,19 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         actor = actor_init(k_actor, config, obs_size, act_size)
         critic = critic_init(k_critic, config, obs_size, act_size)
         actor_opt, critic_opt = optimizers(hparams)
-        obs, env_state = train_env.reset(k_env, env_params)
-        noise_state = noise.init(k_noise, hparams.noise)
+        obs, env_state = per_env(lambda k: train_env.reset(k, env_params))(env_keys(k_env))
+        noise_state = per_env(lambda k: noise.init(k, hparams.noise))(env_keys(k_noise))
         behaviour = param_noise.perturb_params(k_perturb, actor, noise_state.stddev) if use_param_noise else None
+        env_shape = () if E == 1 else (E,)
         return DDPGState(
             actor=actor, critic=critic, target_actor=actor, target_critic=critic,
             actor_opt=actor_opt.init(actor), critic_opt=critic_opt.init(critic),
             obs_rms=normalize.init((obs_size,), normalize.DDPG_RMS_EPSILON),
             buffer=replay.init(config.replay_capacity, obs_size, act_size),
-            env_state=env_state, obs=jnp.asarray(obs, jnp.float32), t=jnp.zeros((), jnp.int32),
+            env_state=env_state, obs=jnp.asarray(obs, jnp.float32), t=jnp.zeros(env_shape, jnp.int32),
             noise_state=noise_state, behaviour_actor=behaviour, key=key,
             env_steps=jnp.zeros((), jnp.int32), grad_steps=jnp.zeros((), jnp.int32),
-            episode_return=jnp.zeros((), jnp.float32),
+            episode_return=jnp.zeros(env_shape, jnp.float32),
             curve=jnp.full((config.n_evals,), jnp.nan, jnp.float32),
             env_params=env_params, hparams=hparams,
         )
@@ -390,30 +418,43 @@ def make_train(config: DDPGConfig, env) -> Trainer:
     def env_step(s: DDPGState, _):
         hp = s.hparams
         key, k_noise, k_env, k_reset, k_perturb = jax.random.split(s.key, 5)
-        obs_n = norm(s.obs_rms, s.obs)
-        actor = s.behaviour_actor if use_param_noise else s.actor
-        # a process with ``obs_input == "raw"`` (LEP: it normalises with its own training statistics)
-        # gets the raw observation; all others the agent's normalised, clipped one.
-        noise_obs = s.obs if getattr(noise, "obs_input", "normalized") == "raw" else obs_n
-        eps, noise_state = noise.sample(k_noise, s.noise_state, noise_obs, s.t, hp.noise)
-        action = jnp.clip(actor_apply(config, actor, obs_n) + eps, -1.0, 1.0)
-        obs2, env_state, reward, done, info = train_env.step(k_env, s.env_state, action, s.env_params)
-        terminated, truncated = common.env_flags(done, info)
-        next_obs = info["terminal_obs"]
-        buffer = replay.add(s.buffer, s.obs, action, reward, next_obs, terminated, truncated)
-        obs_rms = normalize.update(s.obs_rms, s.obs[None]) if config.normalize_obs else s.obs_rms
-        noise_state = common.tree_where(done, noise.reset(k_reset, noise_state, hp.noise), noise_state)
-        behaviour = s.behaviour_actor
-        if use_param_noise:
-            fresh = param_noise.perturb_params(k_perturb, s.actor, noise_state.stddev)
-            behaviour = common.tree_where(done, fresh, behaviour)
-        ep_ret = s.episode_return + reward
+
+        def one_env(k_noise, k_env, k_reset, k_perturb, env_state, obs, t, noise_state, behaviour, ep_ret):
+            obs_n = norm(s.obs_rms, obs)
+            actor = behaviour if use_param_noise else s.actor
+            # a process with ``obs_input == "raw"`` (LEP: it normalises with its own training statistics)
+            # gets the raw observation; all others the agent's normalised, clipped one.
+            noise_obs = obs if getattr(noise, "obs_input", "normalized") == "raw" else obs_n
+            eps, noise_state = noise.sample(k_noise, noise_state, noise_obs, t, hp.noise)
+            action = jnp.clip(actor_apply(config, actor, obs_n) + eps, -1.0, 1.0)
+            obs2, env_state, reward, done, info = train_env.step(k_env, env_state, action, s.env_params)
+            terminated, truncated = common.env_flags(done, info)
+            noise_state = common.tree_where(done, noise.reset(k_reset, noise_state, hp.noise), noise_state)
+            if use_param_noise:
+                fresh = param_noise.perturb_params(k_perturb, s.actor, noise_state.stddev)
+                behaviour = common.tree_where(done, fresh, behaviour)
+            ep_ret = ep_ret + reward
+            transition = (obs, action, reward, info["terminal_obs"], terminated, truncated)
+            carry = (env_state, jnp.asarray(obs2, jnp.float32), jnp.where(done, 0, t + 1), noise_state, behaviour,
+                     jnp.where(done, 0.0, ep_ret))
+            return transition, carry, (jnp.where(done, ep_ret, 0.0), done)
+
+        transition, carry, out = per_env(one_env)(
+            env_keys(k_noise), env_keys(k_env), env_keys(k_reset), env_keys(k_perturb), s.env_state, s.obs, s.t,
+            s.noise_state, s.behaviour_actor, s.episode_return)
+        if E == 1:
+            buffer = replay.add(s.buffer, *transition)
+            obs_batch = s.obs[None]
+        else:
+            buffer = replay.add_batch(s.buffer, *transition)
+            obs_batch = s.obs
+        obs_rms = normalize.update(s.obs_rms, obs_batch) if config.normalize_obs else s.obs_rms
+        env_state, obs, t, noise_state, behaviour, ep_ret = carry
         s = s.replace(
-            obs_rms=obs_rms, buffer=buffer, env_state=env_state, obs=jnp.asarray(obs2, jnp.float32),
-            t=jnp.where(done, 0, s.t + 1), noise_state=noise_state, behaviour_actor=behaviour, key=key,
-            env_steps=s.env_steps + 1, episode_return=jnp.where(done, 0.0, ep_ret),
+            obs_rms=obs_rms, buffer=buffer, env_state=env_state, obs=obs, t=t, noise_state=noise_state,
+            behaviour_actor=behaviour, key=key, env_steps=s.env_steps + E, episode_return=ep_ret,
         )
-        return s, (jnp.where(done, ep_ret, 0.0), done)
+        return s, out
 
     def train_step(s: DDPGState, _):
         hp = s.hparams
@@ -482,7 +523,7 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         if n % config.cycles_per_eval:
             raise ValueError(
                 f"{WHO}: n_cycles {n} must be a multiple of cycles_per_eval {config.cycles_per_eval} "
-                f"(eval_every {config.eval_every} / rollout_steps {config.rollout_steps})"
+                f"(eval_every {config.eval_every} / (rollout_steps * num_envs) {config.cycle_steps})"
             )
         s, (metrics, rets, steps) = jax.lax.scan(period, s, None, length=n // config.cycles_per_eval)
         metrics = jax.tree.map(lambda x: x.reshape((n,) + x.shape[2:]), metrics)
