@@ -4,7 +4,7 @@
                                   run a paper figure (resumes an interrupted run), write figure + table
     lepjax plot FIG|all [--out DIR]   figure + table again from the saved run data alone
     lepjax results [--out DIR] [--path RESULTS.md]   the paper's claims beside ours, from stored data
-    lepjax train --agent ddpg|ppo --task T [--noise N --sigma S ...] [--lanes L] [--steps N] [--out DIR]
+    lepjax train --agent ddpg|ppo --task T [--noise N --sigma S ...] [--lanes L] [--steps N] [--num-envs E]
                                   train lanes (seeds x instances) of one agent; curves + final params
     lepjax fit-lep [--preset P] [--until lep1|lep2] [--out DIR]
                                   the continuous-learning pipeline (PPO -> LEP1 -> DDPG+LEP1 -> LEP2)
@@ -139,7 +139,8 @@ def _train(args):
         cfg = ppo.make_config("baselines", **kw)
         hp = ppo.make_hparams(cfg)
     else:
-        cfg = ddpg.make_config("baselines", exploration=args.noise, replay_capacity=min(args.steps, 1_000_000), **kw)
+        cfg = ddpg.make_config("baselines", exploration=args.noise, replay_capacity=min(args.steps, 1_000_000),
+                               num_envs=args.num_envs, **kw)
         hp = ddpg.make_hparams(cfg, noise={"sigma": args.sigma} if args.noise not in ("param_noise",) else None)
     agent = ppo if args.agent == "ppo" else ddpg
     trainer = agent.make_train(cfg, env)
@@ -250,6 +251,7 @@ def main(argv=None):
     t.add_argument("--steps", type=int, default=51_200)
     t.add_argument("--eval-every", type=int, default=51_200)
     t.add_argument("--eval-episodes", type=int, default=2)
+    t.add_argument("--num-envs", type=int, default=1, help="DDPG: envs per lane stepped together")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--instance-seed", type=int, default=0)
     t.add_argument("--out", default="runs/train")

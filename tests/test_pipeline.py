@@ -169,6 +169,14 @@ def test_resume_rules(first_run, monkeypatch, capsys):
     assert all(r2.status[s] == "skipped" for s in P.STAGES), r2.status
     assert _run_ids(out) == ids0 and len(P._PROGRAMS) == n_programs and r2.seconds < 30
     assert {s: (out / s / "done.json").stat().st_mtime_ns for s in P.STAGES} == mtimes
+    # ... also for a done.json written before a field existed (LATER_FIELDS: it had the default)
+    done_path = out / "ddpg_lep1_force" / "done.json"
+    rec = json.loads(done_path.read_text())
+    assert rec["config"].pop("ddpg_num_envs") == 1
+    done_path.write_text(json.dumps(rec))
+    assert all(r is None for r in P.plan(cfg, out).values())
+    with pytest.raises(P.StageConfigError, match=r"'ddpg_lep1_force'.*ddpg_num_envs"):
+        P.plan(P.preset("tiny", ddpg_num_envs=2), out)
 
     # 2. a deleted done.json reruns that stage and every stage downstream of it, and nothing else
     (out / "ddpg_lep1_circle" / "done.json").unlink()

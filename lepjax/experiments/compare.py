@@ -72,6 +72,7 @@ class CompareConfig:
     ppo_epochs: int = 10
     ddpg_replay: int = 1_000_000
     ddpg_train_steps: int = 50
+    ddpg_num_envs: int = 1  # envs per DDPG lane (DDPGConfig.num_envs; Baselines: 1)
     seed: int = 0
     instance_seed: int = 1000  # instances differ from the pipeline's (fold_in salt per task as there)
     pipeline_preset: str = "paper"  # the lep.pipeline preset whose LEP1 / LEP2 (and data) are used
@@ -80,7 +81,7 @@ class CompareConfig:
         if self.fig not in FIG_TASK:
             raise ValueError(f"compare: unknown figure {self.fig!r}; valid: {sorted(FIG_TASK)}")
         for name in ("instances", "seeds", "total_steps", "eval_every", "eval_episodes", "chunk_evals",
-                     "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ddpg_replay", "ddpg_train_steps"):
+                     "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ddpg_replay", "ddpg_train_steps", "ddpg_num_envs"):
             common.positive_int("compare", name, getattr(self, name))
         for name in ("gaussian", "ou", "pink"):
             vals = tuple(float(v) for v in getattr(self, name))
@@ -124,10 +125,15 @@ class CompareConfig:
                                    n_epochs=self.ppo_epochs, **common_kw)
         noise = make_lep_noise(lep_config) if group.startswith("lep") else group[5:]
         return ddpg.make_config("baselines", exploration=noise, train_steps=self.ddpg_train_steps,
+                                num_envs=self.ddpg_num_envs,
                                 replay_capacity=max(min(self.ddpg_replay, self.total_steps), 64), **common_kw)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+LATER_FIELDS = {"ddpg_num_envs": 1}
+"""CompareConfig fields added after runs were first stored, with the value those runs had."""
 
 
 def preset(fig: str, name: str, **overrides) -> CompareConfig:
@@ -328,6 +334,7 @@ def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True) -> dic
     cfg_path = run_dir / "config.json"
     if cfg_path.exists():
         old, new = json.loads(cfg_path.read_text())["config"], json.loads(json.dumps(config.to_dict()))
+        old = {**LATER_FIELDS, **old}  # a run stored before a field existed ran with its default
         if old != new:
             diff = sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
             raise ValueError(f"compare: {run_dir} holds a run of another config (fields {diff} differ); "

@@ -164,6 +164,7 @@ class PipelineConfig:
     ddpg_eval_every: int = PAPER_EVAL_EVERY
     ddpg_rollout_steps: int = 100
     ddpg_train_steps: int = 50
+    ddpg_num_envs: int = 1  # envs per lane (DDPGConfig.num_envs; Baselines: 1)
     ddpg_batch_size: int = 64
     ddpg_replay: int = 1_000_000  # capped at ddpg_steps (a bigger ring is never filled)
     lep_scale: float = 1.0  # the paper adds raw LEP samples
@@ -228,6 +229,7 @@ class PipelineConfig:
         return ddpg.make_config("baselines", exploration=exploration, total_steps=self.ddpg_steps,
                                 eval_every=self.ddpg_eval_every, rollout_steps=self.ddpg_rollout_steps,
                                 train_steps=self.ddpg_train_steps, batch_size=self.ddpg_batch_size,
+                                num_envs=self.ddpg_num_envs,
                                 replay_capacity=max(min(self.ddpg_replay, self.ddpg_steps), self.ddpg_batch_size),
                                 eval_episodes=self.eval_episodes)
 
@@ -247,7 +249,8 @@ _COMMON = ("instances", "seeds_per_instance", "seed", "instance_seed", "eval_epi
 _SELECT = ("seed", "rollout_episodes", "solved_only", "min_policies", "fallback_unsolved")
 _LEP = ("seed", "lep_h", "lep_hidden", "lep_steps", "lep_eval_every", "lep_batch", "lep_lr", "lep_val_frac",
         "lep_val_windows")
-_DDPG = _COMMON + ("ddpg_steps", "ddpg_eval_every", "ddpg_rollout_steps", "ddpg_train_steps", "ddpg_batch_size",
+_DDPG = _COMMON + ("ddpg_steps", "ddpg_eval_every", "ddpg_rollout_steps", "ddpg_train_steps", "ddpg_num_envs",
+                   "ddpg_batch_size",
                    "ddpg_replay", "lep_scale")
 STAGE_FIELDS = {
     "ppo_reach": _COMMON + ("ppo_steps", "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ppo_eval_every"),
@@ -259,6 +262,10 @@ STAGE_FIELDS = {
     "lep2": _LEP,
 }
 """The PipelineConfig fields each stage uses: its done.json config, compared on resume."""
+
+
+LATER_FIELDS = {"ddpg_num_envs": 1}
+"""PipelineConfig fields added after stages were first stored, with the value those stages had."""
 
 
 def stage_config(config: PipelineConfig, stage: str) -> dict:
@@ -862,9 +869,11 @@ def _reason(name, done, config, force, redo, reran, current_inputs):
         return f"input stage {', '.join(ups)} reran"
     if current_inputs is not None and done.get("inputs") != current_inputs:
         return "built from other input outputs than the current ones"
-    if done.get("config") != _jsonable(stage_config(config, name)):
+    new = _jsonable(stage_config(config, name))
+    # a stage stored before a field existed ran with that field's default
+    old = {**{k: v for k, v in LATER_FIELDS.items() if k in new}, **(done.get("config") or {})}
+    if old != new:
         if not force:
-            old, new = done.get("config") or {}, _jsonable(stage_config(config, name))
             diff = {k: (old.get(k), new.get(k)) for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)}
             raise StageConfigError(
                 f"stage {name!r} in {done.get('_path', '?')} was made with another config: {diff} (done, now). "
