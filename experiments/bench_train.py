@@ -21,7 +21,8 @@ so the evaluation is timed separately and subtracted:
                           timed evaluation's episodes, 10 on GPU, 1 on CPU, scaled linearly)
     300 x 1M extrapolation = ceil(300 / L) sequential batches of L lanes x the 1M-step lane time.
 
-DDPG: ``baselines`` preset (64-64, 100 env steps + 50 gradient steps per cycle, batch 64) with
+DDPG: ``baselines`` preset (64-64, 100 env steps + 50 gradient steps per cycle, batch 64; with
+``--ddpg-envs E`` 100 steps of E envs per lane + ``--ddpg-train-steps`` gradient steps) with
 Gaussian noise sigma 0.2 (``--ddpg-noise``); adaptive parameter noise (Baselines' default, it costs an
 extra perturbed actor and an adaptation batch every gradient step) at ``--param-noise-lanes``.
 PPO: ``baselines`` preset (2048 steps, 10 epochs x 32 minibatches per update, one env per lane).
@@ -94,8 +95,10 @@ class Case:
         self.agent, self.noise, self.lanes, self.env = agent, noise, lanes, env
         if agent == "ddpg":
             k = args.ddpg_cycles
-            self.chunk_steps = k * 100
+            n_envs = 1 if noise == "param_noise" else args.ddpg_envs  # param noise: one env per lane
+            self.chunk_steps = k * 100 * n_envs
             cfg = ddpg.make_config("baselines", exploration=noise, replay_capacity=args.replay,
+                                   num_envs=n_envs, train_steps=args.ddpg_train_steps,
                                    total_steps=self.chunk_steps, eval_every=self.chunk_steps,
                                    eval_episodes=args.eval_episodes)
             hp = ddpg.make_hparams(cfg, noise={"sigma": args.ddpg_sigma} if noise in ("gaussian", "ou") else None)
@@ -126,7 +129,8 @@ class Case:
             return evaluate(env, lambda o: tr.act(p, o), key, s.env_params, E)
 
         self.eval_j = jax.jit(jax.vmap(eval_one))
-        self.name = f"{agent}" + (f":{noise}" if agent == "ddpg" else "") + f" L={lanes}"
+        self.name = f"{agent}" + (f":{noise}" if agent == "ddpg" else "") + f" L={lanes}" + (
+            f" E={cfg.num_envs}" if agent == "ddpg" and cfg.num_envs > 1 else "")
         self.compiled = {}
         self.compile_s = {}
         self.cache_hit = {}
@@ -179,6 +183,7 @@ class Case:
         return {
             "agent": self.agent, "noise": self.noise if self.agent == "ddpg" else None, "lanes": L,
             "chunk_steps_per_lane": n, "n_cycles": self.n_cycles,
+            "num_envs": self.config.num_envs,
             "grad_steps_per_lane": (self.n_cycles * self.config.train_steps if self.agent == "ddpg"
                                     else self.n_cycles * self.config.n_epochs * self.config.n_minibatches),
             "eval_episodes": self.config.eval_episodes,
@@ -289,6 +294,8 @@ def main(argv=None):
                     help="lane counts for DDPG with adaptive parameter noise (default: the largest L)")
     ap.add_argument("--ddpg-cycles", type=int, default=None, help="DDPG cycles (100 env steps) per chunk "
                     "(default 20 GPU, 10 CPU)")
+    ap.add_argument("--ddpg-envs", type=int, default=1, help="DDPG envs per lane (DDPGConfig.num_envs)")
+    ap.add_argument("--ddpg-train-steps", type=int, default=50, help="DDPG gradient steps per cycle (Baselines 50)")
     ap.add_argument("--ppo-cycles", type=int, default=1, help="PPO updates (2048 env steps) per chunk")
     ap.add_argument("--replay", type=int, default=None, help="DDPG replay capacity (default 1e6 GPU, 1e5 CPU)")
     ap.add_argument("--eval-episodes", type=int, default=None, help="per chunk (default 10 GPU, 1 CPU; the "
