@@ -89,16 +89,15 @@ def _mem():
 
 
 class Case:
-    """One (agent, noise, L) measurement: its programs and, after ``run``, its row."""
+    """One (agent, noise, L, E) measurement: its programs and, after ``run``, its row."""
 
-    def __init__(self, agent, noise, lanes, env, args):
+    def __init__(self, agent, noise, lanes, n_envs, env, args):
         self.agent, self.noise, self.lanes, self.env = agent, noise, lanes, env
         if agent == "ddpg":
             k = args.ddpg_cycles
-            n_envs = 1 if noise == "param_noise" else args.ddpg_envs  # param noise: one env per lane
             self.chunk_steps = k * 100 * n_envs
             cfg = ddpg.make_config("baselines", exploration=noise, replay_capacity=args.replay,
-                                   num_envs=n_envs, train_steps=args.ddpg_train_steps,
+                                   num_envs=n_envs, train_steps=_train_steps(args, n_envs),
                                    total_steps=self.chunk_steps, eval_every=self.chunk_steps,
                                    eval_episodes=args.eval_episodes)
             hp = ddpg.make_hparams(cfg, noise={"sigma": args.ddpg_sigma} if noise in ("gaussian", "ou") else None)
@@ -211,6 +210,8 @@ def markdown(rows, device):
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         name = r["agent"] + (f" ({r['noise']})" if r["noise"] else "")
+        if r.get("num_envs", 1) > 1:
+            name += f", {r['num_envs']} envs/lane, {r['grad_steps_per_lane'] // r['n_cycles']} grad/cycle"
         peak = f"{r['peak_mem_bytes_so_far'] / 2**30:.2f}" if r["peak_mem_bytes_so_far"] else "-"
         hit = " (cache)" if r["compile_cache_hits"].get("chunk") else ""
         star = "*" if r.get("eval_subtraction_unreliable") else ""
@@ -225,16 +226,27 @@ def markdown(rows, device):
     return "\n".join(lines)
 
 
+def _train_steps(args, n_envs):
+    """DDPG gradient steps per cycle for E = ``n_envs`` (``--ddpg-train-steps``, aligned with ``--ddpg-envs``)."""
+    ts = args.ddpg_train_steps
+    if len(ts) == 1:
+        return ts[0]
+    if len(ts) != len(args.ddpg_envs):
+        raise SystemExit(f"--ddpg-train-steps {ts}: give one value or one per --ddpg-envs value {args.ddpg_envs}")
+    return ts[args.ddpg_envs.index(n_envs)] if n_envs in args.ddpg_envs else 50
+
+
 def _specs(args, lanes, ppo_lanes, pn_lanes):
-    """(agent, noise, L) in run order: largest L first (the 300-lane target first), DDPG then PPO."""
+    """(agent, noise, L, E) in run order: largest L first (the 300-lane target first), DDPG (each
+    ``--ddpg-envs`` E; param noise with E = 1) then PPO (E = 1)."""
     out = []
     for L in sorted(set(lanes) | set(ppo_lanes) | set(pn_lanes), reverse=True):
         if "ddpg" in args.agents and L in lanes:
-            out.append(("ddpg", args.ddpg_noise, L))
+            out += [("ddpg", args.ddpg_noise, L, e) for e in args.ddpg_envs]
         if "ddpg" in args.agents and L in pn_lanes:
-            out.append(("ddpg", "param_noise", L))
+            out.append(("ddpg", "param_noise", L, 1))
         if "ppo" in args.agents and L in ppo_lanes:
-            out.append(("ppo", None, L))
+            out.append(("ppo", None, L, 1))
     return out
 
 
@@ -261,8 +273,7 @@ def _child(args, specs, env):
     """One case in its own process: lower + compile now, then (after every case has compiled, or the
     barrier timed out) wait for the previous case's turn to end, run, write the row."""
     i, d = args._child, Path(args._dir)
-    agent, noise, L = specs[i]
-    c = Case(agent, noise, L, env, args)
+    c = Case(*specs[i], env, args)
     t0 = time.perf_counter()
     _compile_case(c)
     c.lower_compile_s = time.perf_counter() - t0
@@ -294,8 +305,10 @@ def main(argv=None):
                     help="lane counts for DDPG with adaptive parameter noise (default: the largest L)")
     ap.add_argument("--ddpg-cycles", type=int, default=None, help="DDPG cycles (100 env steps) per chunk "
                     "(default 20 GPU, 10 CPU)")
-    ap.add_argument("--ddpg-envs", type=int, default=1, help="DDPG envs per lane (DDPGConfig.num_envs)")
-    ap.add_argument("--ddpg-train-steps", type=int, default=50, help="DDPG gradient steps per cycle (Baselines 50)")
+    ap.add_argument("--ddpg-envs", type=int, nargs="+", default=[1],
+                    help="DDPG envs per lane (DDPGConfig.num_envs), one case per value")
+    ap.add_argument("--ddpg-train-steps", type=int, nargs="+", default=[50],
+                    help="DDPG gradient steps per cycle (Baselines 50): one value, or one per --ddpg-envs value")
     ap.add_argument("--ppo-cycles", type=int, default=1, help="PPO updates (2048 env steps) per chunk")
     ap.add_argument("--replay", type=int, default=None, help="DDPG replay capacity (default 1e6 GPU, 1e5 CPU)")
     ap.add_argument("--eval-episodes", type=int, default=None, help="per chunk (default 10 GPU, 1 CPU; the "
@@ -343,12 +356,12 @@ def main(argv=None):
         return args.time_budget_s is not None and time.perf_counter() - t_start > args.time_budget_s
 
     if procs <= 1:
-        for agent, noise, L in specs:
+        for agent, noise, L, E in specs:
             if over_budget():
-                skipped.append([agent, noise, L])
+                skipped.append([agent, noise, L, E])
                 print(f"[bench_train] time budget spent: skipping {agent} {noise} L={L}", flush=True)
                 continue
-            c = Case(agent, noise, L, env, args)
+            c = Case(agent, noise, L, E, env, args)
             t0 = time.perf_counter()
             _compile_case(c)
             lc = time.perf_counter() - t0
