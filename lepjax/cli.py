@@ -1,6 +1,6 @@
 """The ``lepjax`` command line.
 
-    lepjax reproduce FIG|all [--preset quick|paper|tiny] [--out runs/<preset>]
+    lepjax reproduce FIG|all [--preset quick|paper|tiny] [--out runs/<preset>] [--set FIELD=VALUE ...]
                                   run a paper figure (resumes an interrupted run), write figure + table
     lepjax plot FIG|all [--out DIR]   figure + table again from the saved run data alone
     lepjax results [--out DIR] [--path RESULTS.md]   the paper's claims beside ours, from stored data
@@ -100,7 +100,10 @@ def _reproduce(args):
     out = args.out or f"runs/{args.preset}"
     for fig in _figs(args.fig):
         t0 = time.time()
-        r = experiments.reproduce(fig, args.preset, out)
+        overrides = experiments.parse_overrides(fig, [] if fig == "fig1" else args.set)
+        if fig == "fig1" and args.set:
+            print(f"[fig1] --set {' '.join(args.set)} does not apply to fig1 (point mass): its preset runs")
+        r = experiments.reproduce(fig, args.preset, out, **overrides)
         d = Path(r["run_dir"])
         print(f"[{fig}] {'finished' if r['finished'] else 'NOT finished'} in {time.time() - t0:.0f} s -> {d}")
         table = d / f"{fig}_table.md"
@@ -236,6 +239,9 @@ def main(argv=None):
     r.add_argument("fig", help="fig1, fig3, fig4, fig5, fig6, fig7 or all")
     r.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"])
     r.add_argument("--out", default=None, help="default runs/<preset>")
+    r.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                   help="override fields of the figure's config (lepjax.experiments.compare.CompareConfig), "
+                        "e.g. --set ddpg_num_envs=8 ddpg_train_steps=100 gaussian=0.1,0.2")
     p = sub.add_parser("plot", help="figure + table again from a run's saved data")
     p.add_argument("fig")
     p.add_argument("--out", default="runs/quick")

@@ -82,6 +82,27 @@ def test_bad_input_is_refused_clearly(capsys):
     assert "unknown figure 'fig9'" in capsys.readouterr().err
 
 
+def test_cli_overrides_are_parsed_by_field_type(capsys):
+    ov = experiments.parse_overrides("fig4", ["ddpg_num_envs=8", "ddpg_train_steps=100", "gaussian=0.1,0.2",
+                                              "pink=", "lep_h=10,25", "ppo=false", "pipeline_preset=quick"])
+    assert ov == {"ddpg_num_envs": 8, "ddpg_train_steps": 100, "gaussian": (0.1, 0.2), "pink": (), "lep_h": (10, 25),
+                  "ppo": False, "pipeline_preset": "quick"}
+    assert type(ov["lep_h"][0]) is int and type(ov["gaussian"][0]) is float
+    cfg = experiments.config("fig4", "paper", **ov)
+    assert cfg.agent_config("ddpg_gaussian").num_envs == 8 and cfg.groups() == ["ddpg_gaussian", "ddpg_ou",
+                                                                                 "lep_h10", "lep_h25"]
+    with pytest.raises(ValueError, match="unknown config field 'ddpg_envs'"):
+        experiments.parse_overrides("fig4", ["ddpg_envs=8"])
+    with pytest.raises(ValueError, match="not FIELD=VALUE"):
+        experiments.parse_overrides("fig4", ["ddpg_num_envs"])
+    with pytest.raises(ValueError, match=r"'seeds=three'.*int"):
+        experiments.parse_overrides("fig4", ["seeds=three"])
+    with pytest.raises(ValueError, match="expected true/false"):
+        experiments.parse_overrides("fig4", ["ppo=maybe"])
+    assert cli_main(["reproduce", "fig3", "--preset", "tiny", "--set", "instances=x"]) == 2
+    assert "'instances=x'" in capsys.readouterr().err
+
+
 def test_presets_follow_the_paper():
     for fig, n in compare.PAPER_INSTANCES.items():
         cfg = experiments.config(fig, "paper")

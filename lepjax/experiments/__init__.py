@@ -14,6 +14,7 @@
 Run directories: ``<out>/fig1``, ``<out>/fig3`` ... ``<out>/task4`` (figs 6 and 7 share it); each
 LEP figure also holds the continuous-learning pipeline that produced its LEP (``pipeline/``).
 """
+import dataclasses
 from pathlib import Path
 
 from lepjax.experiments import compare, report
@@ -49,6 +50,39 @@ def config(fig: str, preset: str, **overrides):
     return compare.preset("fig6" if fig == "fig7" else fig, preset, **overrides)
 
 
+def parse_overrides(fig: str, pairs) -> dict:
+    """``["FIELD=VALUE", ...]`` (the CLI's ``--set``) as CompareConfig overrides, each value parsed as
+    its field's type: int, float, bool (true/false/1/0), str, or a comma-separated tuple (empty: ())."""
+    _check(fig)
+    pairs = list(pairs or ())
+    if fig == "fig1" and pairs:
+        raise ValueError(f"fig1 takes no overrides, got {pairs}")
+    fields = {f.name: f for f in dataclasses.fields(compare.CompareConfig) if f.name not in ("fig", "preset")}
+    out = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        key, text = key.strip(), text.strip()
+        if not sep:
+            raise ValueError(f"override {pair!r} is not FIELD=VALUE")
+        if key not in fields:
+            raise ValueError(f"unknown config field {key!r} in {pair!r}; valid: {sorted(fields)}")
+        default = fields[key].default
+        try:
+            if isinstance(default, bool):
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError("expected true/false")
+                value = text.lower() in ("true", "1")
+            elif isinstance(default, tuple):
+                kind = int if default and all(isinstance(v, int) for v in default) else float
+                value = tuple(kind(v) for v in text.split(",") if v.strip())
+            else:
+                value = type(default)(text)
+        except ValueError as e:
+            raise ValueError(f"override {pair!r}: bad value for {key} ({type(default).__name__}): {e}") from None
+        out[key] = value
+    return out
+
+
 def reproduce(fig: str, preset: str = "quick", out="runs", *, verbose: bool = True, max_chunks=None,
               **overrides) -> dict:
     """Run ``fig`` (skipping finished work, resuming cut-short groups), then write its figure and table.
@@ -73,7 +107,7 @@ def plot(fig: str, out="runs") -> dict:
 
 
 def script_main(fig: str, argv=None) -> int:
-    """The ``experiments/<fig>_*.py`` entry: ``--preset``, ``--out``, ``--print-config``, ``--plot-only``."""
+    """The ``experiments/<fig>_*.py`` entry: ``--preset``, ``--out``, ``--print-config``, ``--plot-only``, ``--set``."""
     import argparse
     import dataclasses
     import json
@@ -83,20 +117,23 @@ def script_main(fig: str, argv=None) -> int:
     ap.add_argument("--out", default=None, help="default runs/<preset>")
     ap.add_argument("--print-config", action="store_true", help="print the preset's config and exit")
     ap.add_argument("--plot-only", action="store_true", help="figure + table from the saved data only")
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="config overrides (parse_overrides)")
     args = ap.parse_args(argv)
     out = args.out or f"runs/{args.preset}"
+    overrides = parse_overrides(fig, args.set)
     if args.print_config:
-        cfg = config(fig, args.preset)
+        cfg = config(fig, args.preset, **overrides)
         print(json.dumps(dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else cfg, indent=1))
         return 0
     if args.plot_only:
         plot(fig, out)
     else:
-        reproduce(fig, args.preset, out)
+        reproduce(fig, args.preset, out, **overrides)
     table = run_dir(fig, out) / f"{fig}_table.md"
     if table.exists():
         print(table.read_text())
     return 0
 
 
-__all__ = ["script_main", "FIGURES", "PRESETS", "config", "reproduce", "plot", "run_dir", "compare", "report"]
+__all__ = ["script_main", "FIGURES", "PRESETS", "config", "parse_overrides", "reproduce", "plot", "run_dir", "compare",
+           "report"]
