@@ -43,6 +43,33 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
         compare.run(compare.preset("fig3", "tiny", **ONLY_GAUSS, seed=1), cut, verbose=False)
 
 
+def test_noise_groups_in_one_program_equal_each_group_alone(tmp_path):
+    """run(merge=True) trains the Gaussian and OU groups as one switch program; every lane's curve and
+    final params are those of its group trained alone (merge=False)."""
+    cfg = compare.preset("fig3", "tiny", lep_h=(), ppo=False, gaussian=(0.2,), ou=(0.3,))
+    assert compare.families(cfg, cfg.groups()) == [("ddpg_gaussian", "ddpg_ou")]
+    assert compare.families(cfg, cfg.groups(), merge=False) == [("ddpg_gaussian",), ("ddpg_ou",)]
+    merged, alone = tmp_path / "merged", tmp_path / "alone"
+    assert compare.run(cfg, merged, verbose=False)["finished"]
+    assert compare.run(cfg, alone, verbose=False, merge=False)["finished"]
+    ga, gb = compare.load_groups(merged), compare.load_groups(alone)
+    assert sorted(ga) == sorted(gb) == ["ddpg_gaussian", "ddpg_ou"]
+    assert str(ga["ddpg_ou"]["program"]) == "ddpg_gaussian+ddpg_ou" and str(gb["ddpg_ou"]["program"]) == "ddpg_ou"
+    for g in ga:
+        np.testing.assert_allclose(ga[g]["curve"], gb[g]["curve"], rtol=1e-6, atol=1e-7)
+        for k in ("lane_value", "lane_instance", "lane_seed", "values"):
+            np.testing.assert_array_equal(ga[g][k], gb[g][k])
+        pa, pb = np.load(merged / "groups" / f"{g}_params.npz"), np.load(alone / "groups" / f"{g}_params.npz")
+        assert pa.files == pb.files
+        for k in pa.files:
+            if pa[k].dtype.kind in "fc":
+                np.testing.assert_allclose(pa[k], pb[k], rtol=1e-5, atol=1e-6)
+            else:  # the tree structure, counts
+                np.testing.assert_array_equal(pa[k], pb[k])
+    assert not np.array_equal(ga["ddpg_gaussian"]["curve"], ga["ddpg_ou"]["curve"])
+    assert json.loads((merged / "config.json").read_text())["programs"] == ["ddpg_gaussian+ddpg_ou"]
+
+
 def test_reproduce_fig3_tiny_writes_figure_table_and_replots(tmp_path):
     r = experiments.reproduce("fig3", "tiny", tmp_path, verbose=False)
     d = tmp_path / "fig3"

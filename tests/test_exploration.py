@@ -420,3 +420,43 @@ def test_bad_params_or_inputs_at_init_and_sample():
         param_noise.action_distance(jnp.ones((4, 2)), jnp.ones((4, 3)))
     with pytest.raises(ValueError, match="at least one"):
         stack_params([])
+
+
+def test_switch_lane_equals_its_process_alone():
+    """Each switch lane draws exactly what its branch draws alone (same keys), through resets; the
+    branches' hyperparameters go to the selected branch only; bad branches are refused."""
+    from lepjax.exploration import make_switch, switch
+
+    procs = {"gaussian": make_noise("gaussian", 2), "ou": make_noise("ou", 2),
+             "pink": make_noise("pink", 2, episode_length=6)}
+    sw = make_switch(procs)
+    assert sw.action_size == 2 and switch.branch_names(sw) == ("gaussian", "ou", "pink")
+    keys = jax.random.split(jax.random.key(3), 14)
+    obs = jnp.zeros(3)
+
+    def run(proc, params):
+        state, out = proc.init(keys[0], params), []
+        for i in range(1, 13):
+            if i == 7:
+                state = proc.reset(keys[13], state, params)
+            eps, state = proc.sample(keys[i], state, obs, jnp.asarray((i - 1) % 6), params)
+            out.append(eps)
+        return np.asarray(jnp.stack(out))
+
+    lanes = [sw.make_params(branch=n, sigma=0.3) for n in procs]
+    for name, p in zip(procs, lanes):
+        alone = run(procs[name], default_params(name, sigma=0.3))
+        np.testing.assert_array_equal(run(sw, p), alone)
+        assert float(p.branches[list(procs).index(name)].sigma) == pytest.approx(0.3)
+    others = lanes[0].branches[1]
+    assert float(others.sigma) == pytest.approx(default_params("ou").sigma)
+    stacked = stack_params(lanes)
+    eps, _ = jax.vmap(sw.sample, in_axes=(None, 0, None, None, 0))(
+        keys[1], jax.vmap(sw.init, in_axes=(None, 0))(keys[0], stacked), obs, jnp.asarray(0), stacked)
+    assert eps.shape == (3, 2)
+    with pytest.raises(ValueError, match="unknown branch 'brown'"):
+        sw.make_params(branch="brown")
+    with pytest.raises(ValueError, match="different action sizes"):
+        make_switch({"a": make_noise("gaussian", 2), "b": make_noise("gaussian", 3)})
+    with pytest.raises(ValueError, match="non-empty dict"):
+        make_switch({})

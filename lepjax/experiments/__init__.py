@@ -84,16 +84,17 @@ def parse_overrides(fig: str, pairs) -> dict:
 
 
 def reproduce(fig: str, preset: str = "quick", out="runs", *, verbose: bool = True, max_chunks=None,
-              **overrides) -> dict:
+              merge: bool = True, **overrides) -> dict:
     """Run ``fig`` (skipping finished work, resuming cut-short groups), then write its figure and table.
-    Returns a summary dict (``finished``, ``run_dir``, the figure's statistics)."""
+    ``merge``: the DDPG action-noise groups share one program (``compare.run``). Returns a summary
+    dict (``finished``, ``run_dir``, the figure's statistics)."""
     cfg = config(fig, preset, **overrides)
     d = run_dir(fig, out)
     if fig == "fig1":
         summary = _fig1().run(d, preset, overrides=overrides or None, verbose=verbose)
         _fig1().plot(d)
         return {"finished": True, "run_dir": str(d), "summary": summary}
-    status = compare.run(cfg, d, max_chunks=max_chunks, verbose=verbose)
+    status = compare.run(cfg, d, max_chunks=max_chunks, verbose=verbose, merge=merge)
     out_stats = plot(fig, out) if status["finished"] else None
     return {"finished": status["finished"], "run_dir": str(d), "groups": status["groups"], "stats": out_stats}
 

@@ -1,10 +1,13 @@
 """Figures 3-7: DDPG (Gaussian / OU / pink grids), DDPG + LEP (an h grid) and PPO on one KUKA task.
 
 One ``CompareConfig`` is one experiment (a task, its instances and seeds, the method grids). Every
-method family is one *group*, trained as one jitted program whose lanes are values x instances x
-seeds (lane ``(v, i, s)`` at ``(v * I + i) * S + s``); lanes are sharded over all visible devices by
-``lepjax.sharding.lane_parallel``. Every lane of instance i and seed s gets the same PRNG key in every
-group (common random numbers: paired comparisons across methods).
+method family is one *group* of lanes, values x instances x seeds (lane ``(v, i, s)`` at
+``(v * I + i) * S + s``), trained as one jitted program; the DDPG action-noise groups (Gaussian, OU,
+pink) share one program through ``exploration.make_switch`` (``run(merge=True)``, the default: on a
+GPU a step of 3L lanes costs about what one of L does; each lane's numbers are those of its group run
+alone, tested). Lanes are sharded over all visible devices by ``lepjax.sharding.lane_parallel``.
+Every lane of instance i and seed s gets the same PRNG key in every group (common random numbers:
+paired comparisons across methods).
 
   cfg = compare.preset("fig3", "quick")
   compare.run(cfg, "runs/quick/fig3")      # resumable: groups done are skipped, a group cut short
@@ -14,7 +17,7 @@ Run directory (all writes atomic): ``config.json`` (the config, metadata, git co
 files used), ``pipeline/`` (the continuous-learning pipeline that provides LEP1 / LEP2, see
 ``lepjax.lep.pipeline``), ``leps/h<h>.npz`` (LEPs for other window lengths, trained on the pipeline's
 data), ``groups/<name>.npz`` (curves of a finished group), ``ckpt/<name>.npz`` + ``.json`` (the
-state of an unfinished group after its last chunk). Resuming gives the numbers of an uninterrupted
+state of an unfinished program after its last chunk; ``<a>+<b>`` for a shared one). Resuming gives the numbers of an uninterrupted
 run: the chunks are the same jitted program on the same state (tested).
 
 Compilation: before the first group runs, every unfinished group's init and chunk programs are
@@ -32,9 +35,10 @@ import time
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from lepjax import envs, sharding
+from lepjax import envs, exploration, sharding
 from lepjax.agents import common, ddpg, ppo
 from lepjax.exploration import stack_params
 from lepjax.io import atomic_write_bytes, atomic_write_text, run_metadata
@@ -198,6 +202,47 @@ def instances(config: CompareConfig):
     return jax.vmap(env.sample_params)(keys)
 
 
+ACTION_NOISE_GROUPS = ("ddpg_gaussian", "ddpg_ou", "ddpg_pink")
+"""DDPG groups whose lanes can share one program through ``exploration.make_switch``."""
+
+
+def families(config: CompareConfig, groups, merge: bool = True) -> list:
+    """``groups`` (run order) as the programs that train them: tuples of group names. With ``merge``
+    the DDPG action-noise groups among them form one program (``ACTION_NOISE_GROUPS``), else one each."""
+    noise = [g for g in groups if g in ACTION_NOISE_GROUPS]
+    out, placed = [], False
+    for g in groups:
+        if merge and g in noise and len(noise) > 1:
+            if not placed:
+                out.append(tuple(noise))
+                placed = True
+        else:
+            out.append((g,))
+    return out
+
+
+def _family_setup(config: CompareConfig, family: tuple):
+    """The setup of several action-noise groups as one DDPG program: a switch process, and the lanes of
+    every group (each with the keys, instance and hyperparameters it has when run alone), in order."""
+    env = envs.make(config.task)
+    base = config.agent_config(family[0])
+    procs = {g[5:]: ddpg.make_train(config.agent_config(g), env).noise for g in family}
+    acfg = dataclasses.replace(base, exploration=exploration.make_switch(procs))
+    hps, lanes, keys, inst = [], [], [], []
+    all_inst = instances(config)
+    pair_keys = jax.random.split(jax.random.key(config.seed), config.instances * config.seeds)
+    for g in family:
+        v_of, i_of, s_of = _lanes(config, g)
+        per_value = [ddpg.make_hparams(acfg, noise={"branch": g[5:], "sigma": v}) for v in config.values(g)]
+        hps.append(jax.tree.map(lambda x: x[v_of], stack_params(per_value)))
+        inst.append(jax.tree.map(lambda x: x[i_of], all_inst))
+        keys.append(pair_keys[i_of * config.seeds + s_of])
+        lanes.append((v_of, i_of, s_of))
+    cat = lambda *xs: jnp.concatenate(xs)  # noqa: E731
+    trainer = ddpg.make_train(acfg, env)
+    return ddpg, acfg, env, trainer, cat(*keys), jax.tree.map(cat, *inst), jax.tree.map(cat, *hps), lanes
+
+
 def _group_setup(config: CompareConfig, group: str, model=None):
     env = envs.make(config.task)
     acfg = config.agent_config(group, model.config if model is not None else None)
@@ -219,7 +264,10 @@ def _group_setup(config: CompareConfig, group: str, model=None):
 
 @dataclasses.dataclass
 class _Prepared:
-    """One group's setup and its two lane-parallel programs (kept, so their jit caches are reused)."""
+    """One program's setup (a group, or a family of groups) and its two lane-parallel programs (kept,
+    so their jit caches are reused). ``lanes``: (value, instance, seed) of every lane; for a family a
+    list of those, one per group, the groups' lanes concatenated in order."""
+    family: tuple
     agent: object
     acfg: object
     env: object
@@ -231,11 +279,19 @@ class _Prepared:
     compiled: concurrent.futures.Future = None  # set by _precompile
 
 
-def _prepare(config: CompareConfig, group: str, model=None) -> _Prepared:
-    agent, acfg, env, trainer, keys, inst, hp, lanes = _group_setup(config, group, model)
+def _prepare(config: CompareConfig, group, model=None) -> _Prepared:
+    """``group``: a group name, or a tuple of them (a family: several action-noise groups, one program)."""
+    family = (group,) if isinstance(group, str) else tuple(group)
+    if len(family) > 1:
+        if model is not None or any(g not in ACTION_NOISE_GROUPS for g in family):
+            raise ValueError(f"compare: only DDPG action-noise groups {ACTION_NOISE_GROUPS} share a program, got {family}")
+        agent, acfg, env, trainer, keys, inst, hp, lanes = _family_setup(config, family)
+    else:
+        agent, acfg, env, trainer, keys, inst, hp, lanes = _group_setup(config, family[0], model)
+        lanes = [lanes]
     init = sharding.lane_parallel(trainer.init, keep_padded=False)
     chunk = sharding.lane_parallel(trainer.train_chunk, static_argnums=1, keep_padded=False)
-    return _Prepared(agent, acfg, env, trainer, (keys, inst, hp), lanes, init, chunk)
+    return _Prepared(family, agent, acfg, env, trainer, (keys, inst, hp), lanes, init, chunk)
 
 
 def _n_cycles(config, acfg):
@@ -276,38 +332,43 @@ def _precompile(config: CompareConfig, prepared: list, workers: int = COMPILE_WO
     threading.Thread(target=trace_all, name="lepjax-trace", daemon=True).start()
 
 
-def run_group(config: CompareConfig, run_dir: Path, group: str, *, model=None, max_chunks=None, verbose=True,
+def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_chunks=None, verbose=True,
               prepared: _Prepared = None):
-    """Train one group (resuming from its checkpoint); write ``groups/<group>.npz``. ``max_chunks``:
-    stop after that many chunks in this call (as an interruption would), leaving the checkpoint.
-    ``prepared``: its setup from ``_prepare`` (possibly compiling in the background). Returns True
-    when the group is finished."""
-    out = run_dir / "groups" / f"{group}.npz"
-    if out.exists():
+    """Train one group, or a family of action-noise groups as one program (a tuple of names), resuming
+    from its checkpoint; write ``groups/<group>.npz`` for each. ``max_chunks``: stop after that many
+    chunks in this call (as an interruption would), leaving the checkpoint. ``prepared``: its setup
+    from ``_prepare`` (possibly compiling in the background). Returns True when it is finished."""
+    family = (group,) if isinstance(group, str) else tuple(group)
+    outs = [run_dir / "groups" / f"{g}.npz" for g in family]
+    if all(o.exists() for o in outs):
         return True
-    p = _prepare(config, group, model) if prepared is None else prepared
+    if any(o.exists() for o in outs):
+        raise ValueError(f"compare: family {family} is partly finished in {run_dir}; run its other groups alone")
+    p = _prepare(config, family, model) if prepared is None else prepared
     if p.compiled is not None:
         try:
             p.compiled.result()
         except BaseException:  # noqa: BLE001  (compiled again below, where the error surfaces)
             pass
     agent, acfg, env, trainer, init, chunk = p.agent, p.acfg, p.env, p.trainer, p.init, p.chunk
-    (keys, inst, hp), (v_of, i_of, s_of) = p.args, p.lanes
+    keys, inst, hp = p.args
+    n_lanes = sum(len(v_of) for v_of, _, _ in p.lanes)
+    name = "+".join(family)
     n_cycles = _n_cycles(config, acfg)
     n_chunks = acfg.n_evals // config.chunk_evals
-    ckpt, ckpt_meta = run_dir / "ckpt" / f"{group}.npz", run_dir / "ckpt" / f"{group}.json"
+    ckpt, ckpt_meta = run_dir / "ckpt" / f"{name}.npz", run_dir / "ckpt" / f"{name}.json"
     done = 0
     if ckpt_meta.exists():
         meta = json.loads(ckpt_meta.read_text())
         like = init(keys, inst, hp)  # the template (typed keys need real arrays, not eval_shape)
         state, done = common.load_state(ckpt, like), int(meta["chunks_done"])
         if verbose:
-            print(f"[{group}] resuming after chunk {done}/{n_chunks}", flush=True)
+            print(f"[{name}] resuming after chunk {done}/{n_chunks}", flush=True)
     else:
         state = init(keys, inst, hp)
     t0 = time.perf_counter()
     todo = n_chunks - done if max_chunks is None else min(n_chunks - done, max_chunks)
-    for _ in lep_pipeline._progress(range(todo), todo, f"{config.fig} {group} ({len(v_of)} lanes)", verbose):
+    for _ in lep_pipeline._progress(range(todo), todo, f"{config.fig} {name} ({n_lanes} lanes)", verbose):
         state, _ = chunk(state, n_cycles)
         jax.block_until_ready(state)
         done += 1
@@ -316,20 +377,26 @@ def run_group(config: CompareConfig, run_dir: Path, group: str, *, model=None, m
     if done < n_chunks:
         return False
     curve = np.asarray(state.curve, np.float64) / env.episode_length
-    buf = io.BytesIO()
-    np.savez(buf, curve=curve, eval_steps=trainer.eval_steps, values=np.asarray(config.values(group)),
-             lane_value=v_of, lane_instance=i_of, lane_seed=s_of, threshold=envs.threshold(config.task),
-             seconds=time.perf_counter() - t0)
-    atomic_write_bytes(out, buf.getvalue())
-    common.save_state(run_dir / "groups" / f"{group}_params.npz", agent.params_of(state))
+    params, seconds, a = agent.params_of(state), time.perf_counter() - t0, 0
+    for g, out, (v_of, i_of, s_of) in zip(family, outs, p.lanes):
+        b = a + len(v_of)
+        buf = io.BytesIO()
+        np.savez(buf, curve=curve[a:b], eval_steps=trainer.eval_steps, values=np.asarray(config.values(g)),
+                 lane_value=v_of, lane_instance=i_of, lane_seed=s_of, threshold=envs.threshold(config.task),
+                 seconds=seconds, program="+".join(family))
+        common.save_state(run_dir / "groups" / f"{g}_params.npz", jax.tree.map(lambda x: x[a:b], params))
+        atomic_write_bytes(out, buf.getvalue())  # after its params: the npz marks the group finished
+        a = b
     ckpt.unlink(missing_ok=True)
     ckpt_meta.unlink(missing_ok=True)
     return True
 
 
-def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True) -> dict:
+def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge: bool = True) -> dict:
     """Every group of ``config`` into ``run_dir`` (resumable; a run_dir holds one config: another one
-    raises). Returns {"finished": bool, "groups": {name: finished}}."""
+    raises). ``merge``: the unfinished DDPG action-noise groups train as one program (``families``;
+    each lane's numbers are those of its group run alone). Returns {"finished": bool, "groups":
+    {name: finished}}."""
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if cfg_path.exists():
@@ -341,30 +408,35 @@ def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True) -> dic
                              "use another directory")
     status, leps, models = {}, {}, {}
     todo = [g for g in config.groups() if not (run_dir / "groups" / f"{g}.npz").exists()]
-    # groups without an LEP compile while the pipeline (and the LEPs) are trained; then the LEP groups
-    prepared = {g: _prepare(config, g) for g in todo if not g.startswith("lep")}
+    progs = families(config, todo, merge)
+    # programs without an LEP compile while the pipeline (and the LEPs) are trained; then the LEP groups
+    prepared = {f: _prepare(config, f) for f in progs if not f[0].startswith("lep")}
     _precompile(config, list(prepared.values()))
     for group in config.groups():
         if group.startswith("lep"):
             models[group], leps[group] = lep_model(config, run_dir, int(group[5:]), verbose)
     if not cfg_path.exists():
-        _write_config(config, cfg_path, leps)
-    lep_groups = {g: _prepare(config, g, models[g]) for g in todo if g.startswith("lep")}
+        _write_config(config, cfg_path, leps, progs)
+    lep_groups = {f: _prepare(config, f[0], models[f[0]]) for f in progs if f[0].startswith("lep")}
     _precompile(config, list(lep_groups.values()))
     prepared.update(lep_groups)
     for group in config.groups():
-        status[group] = run_group(config, run_dir, group, model=models.get(group), max_chunks=max_chunks,
-                                  verbose=verbose, prepared=prepared.get(group))
-        if max_chunks is not None and not status[group]:
+        if group not in todo:
+            status[group] = True
+    for fam in progs:
+        ok = run_group(config, run_dir, fam, model=models.get(fam[0]), max_chunks=max_chunks,
+                       verbose=verbose, prepared=prepared.get(fam))
+        status.update({g: ok for g in fam})
+        if max_chunks is not None and not ok:
             break
-    _write_config(config, cfg_path, leps)
+    _write_config(config, cfg_path, leps, progs)
     return {"finished": all(status.get(g, False) for g in config.groups()), "groups": status}
 
 
-def _write_config(config, path, leps):
+def _write_config(config, path, leps, programs=()):
     meta = run_metadata(config.to_dict())
     meta.update(format=FORMAT, seeds={"seed": config.seed, "instance_seed": config.instance_seed}, leps=leps,
-                devices=sharding.device_summary()["device_count"])
+                devices=sharding.device_summary()["device_count"], programs=["+".join(f) for f in programs])
     atomic_write_text(path, json.dumps(meta, indent=1, default=str))
 
 
@@ -379,5 +451,5 @@ def load_groups(run_dir) -> dict:
     return out
 
 
-__all__ = ["CompareConfig", "preset", "run", "run_group", "lep_model", "instances", "load_groups", "FIG_TASK",
-           "SIGMA_GRID", "H_GRID"]
+__all__ = ["CompareConfig", "preset", "run", "run_group", "families", "lep_model", "instances", "load_groups",
+           "FIG_TASK", "SIGMA_GRID", "H_GRID", "ACTION_NOISE_GROUPS"]

@@ -10,11 +10,12 @@
 Many lanes: ``params = stack_params([...])`` and ``jax.vmap`` the functions over params, state, keys.
 Names: "none", "gaussian", "ou", "pink", "colored" (static ``episode_length``), "param_noise"
 (see ``param_noise`` for the actor perturbation the agent applies), "gsde" (static ``feature_size``,
-optional ``sde_sample_freq`` and ``feature_fn``).
+optional ``sde_sample_freq`` and ``feature_fn``). ``make_switch({name: process, ...})``: each lane
+one of several processes (its params' ``index``), for lanes of several families in one program.
 """
 import inspect
 
-from lepjax.exploration import colored, gaussian, gsde, ou, param_noise
+from lepjax.exploration import colored, gaussian, gsde, ou, param_noise, switch
 from lepjax.exploration.base import (
     NoiseProcess, NoParams, NoState, keyword_checked, make_no_params, make_none, stack_params,
 )
@@ -23,6 +24,7 @@ from lepjax.exploration.gaussian import GaussianParams, make_gaussian
 from lepjax.exploration.gsde import GSDEParams, GSDEState, make_gsde
 from lepjax.exploration.ou import OUParams, OUState, make_ou
 from lepjax.exploration.param_noise import ParamNoiseParams, ParamNoiseState, make_param_noise
+from lepjax.exploration.switch import SwitchParams, make_switch
 
 _FACTORIES = {
     "none": make_none,
@@ -78,4 +80,5 @@ __all__ = [
     "make_none", "make_gaussian", "make_ou", "make_colored", "make_pink", "make_param_noise", "make_gsde",
     "GaussianParams", "OUParams", "OUState", "ColoredParams", "ColoredState", "ParamNoiseParams",
     "ParamNoiseState", "GSDEParams", "GSDEState", "colored", "gaussian", "gsde", "ou", "param_noise",
+    "make_switch", "SwitchParams", "switch",
 ]
