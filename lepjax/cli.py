@@ -103,7 +103,7 @@ def _reproduce(args):
         overrides = experiments.parse_overrides(fig, [] if fig == "fig1" else args.set)
         if fig == "fig1" and args.set:
             print(f"[fig1] --set {' '.join(args.set)} does not apply to fig1 (point mass): its preset runs")
-        r = experiments.reproduce(fig, args.preset, out, **overrides)
+        r = experiments.reproduce(fig, args.preset, out, merge=args.merge_noise_groups, **overrides)
         d = Path(r["run_dir"])
         print(f"[{fig}] {'finished' if r['finished'] else 'NOT finished'} in {time.time() - t0:.0f} s -> {d}")
         table = d / f"{fig}_table.md"
@@ -239,6 +239,9 @@ def main(argv=None):
     r.add_argument("fig", help="fig1, fig3, fig4, fig5, fig6, fig7 or all")
     r.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"])
     r.add_argument("--out", default=None, help="default runs/<preset>")
+    r.add_argument("--merge-noise-groups", action="store_true",
+                   help="train the DDPG Gaussian / OU / pink groups as one program (faster on a GPU; float "
+                        "rounding then differs from separate programs, so long runs give other numbers)")
     r.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                    help="override fields of the figure's config (lepjax.experiments.compare.CompareConfig), "
                         "e.g. --set ddpg_num_envs=8 ddpg_train_steps=100 gaussian=0.1,0.2")

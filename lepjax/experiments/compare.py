@@ -2,10 +2,13 @@
 
 One ``CompareConfig`` is one experiment (a task, its instances and seeds, the method grids). Every
 method family is one *group* of lanes, values x instances x seeds (lane ``(v, i, s)`` at
-``(v * I + i) * S + s``), trained as one jitted program; the DDPG action-noise groups (Gaussian, OU,
-pink) share one program through ``exploration.make_switch`` (``run(merge=True)``, the default: on a
-GPU a step of 3L lanes costs about what one of L does; each lane's numbers are those of its group run
-alone, tested). Lanes are sharded over all visible devices by ``lepjax.sharding.lane_parallel``.
+``(v * I + i) * S + s``), trained as one jitted program. With ``run(merge=True)`` the DDPG
+action-noise groups (Gaussian, OU, pink) share one program through ``exploration.make_switch`` (on a
+GPU a step of 3L lanes costs about what one of L does). Each lane then runs the same computation as
+alone, but XLA picks kernels by shape, so float rounding differs with the lane count (1e-7 after 400
+steps, tested) and long runs drift apart chaotically (fig3 quick: Gaussian final return 0.046 merged
+vs 0.042 alone): the default, ``merge=False``, keeps the stored numbers reproducible bit for bit.
+Lanes are sharded over all visible devices by ``lepjax.sharding.lane_parallel``.
 Every lane of instance i and seed s gets the same PRNG key in every group (common random numbers:
 paired comparisons across methods).
 
@@ -392,10 +395,10 @@ def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_ch
     return True
 
 
-def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge: bool = True) -> dict:
+def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge: bool = False) -> dict:
     """Every group of ``config`` into ``run_dir`` (resumable; a run_dir holds one config: another one
     raises). ``merge``: the unfinished DDPG action-noise groups train as one program (``families``;
-    each lane's numbers are those of its group run alone). Returns {"finished": bool, "groups":
+    the same computation per lane, rounding aside: see the module docstring). Returns {"finished": bool, "groups":
     {name: finished}}."""
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
