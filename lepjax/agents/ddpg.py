@@ -256,8 +256,8 @@ class DDPGState:
     critic_opt: Any
     obs_rms: normalize.RunningMeanStd
     buffer: replay.ReplayBuffer
-    env_state: Any  # per env: leading axis (num_envs,) when num_envs > 1 (also obs, t, noise_state,
-    obs: jax.Array  # current raw observation                       episode_return)
+    env_state: Any  # per env, like obs, t, noise_state, episode_return: leading axis (num_envs,) if > 1
+    obs: jax.Array  # current raw observation
     t: jax.Array  # step within the current episode (int32)
     noise_state: Any
     behaviour_actor: Any  # perturbed actor (param_noise) or None
