@@ -281,7 +281,8 @@ def main(argv=None):
     chunk_j = jax.jit(jax.vmap(functools.partial(trainer.train_chunk, n_cycles=n_cycles)), donate_argnums=0)
     device = f"{jax.devices()[0].platform}: {jax.devices()[0].device_kind}"
     print(f"[ddpg_reach] {device}; {L} lanes = {len(settings)} settings x {args.instances} instances x "
-          f"{args.seeds} seeds; {cfg.num_envs} envs/lane; chunk {chunk_steps} steps; max {args.max_steps}; replay {replay_cap}", flush=True)
+          f"{args.seeds} seeds; {cfg.num_envs} envs/lane;"
+          f" chunk {chunk_steps} steps; max {args.max_steps}; replay {replay_cap}", flush=True)
     t0 = time.time()
     shape = jax.eval_shape(init_j, keys, env_params, hps)
     init_c = init_j.lower(keys, env_params, hps).compile()

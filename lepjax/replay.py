@@ -3,7 +3,8 @@
 The buffer is a pytree of fixed-shape arrays, sized explicitly by ``capacity`` (Baselines DDPG
 ``Memory(limit=int(1e6))``), so it lives inside a jitted / vmapped training loop. ``add`` writes one
 transition at ``pos`` and advances it modulo the capacity (the oldest entry is overwritten once
-full), ``add_batch`` writes several in order; ``sample`` draws indices uniformly with replacement from the filled entries ``[0, size)``.
+full), ``add_batch`` writes several in order; ``sample`` draws indices uniformly with replacement
+from the filled entries ``[0, size)``.
 
 A transition stores ``terminated`` (a true terminal state: no bootstrapping) separately from
 ``truncated`` (a time limit: the target still bootstraps from ``next_obs``). ``next_obs`` must be the
@@ -67,7 +68,6 @@ def init(capacity: int, obs_size: int, act_size: int) -> ReplayBuffer:
 
 def add(buf: ReplayBuffer, obs, action, reward, next_obs, terminated, truncated=False) -> ReplayBuffer:
     """``buf`` with one transition written at ``buf.pos`` (overwriting the oldest once full)."""
-    c = buf.capacity
     obs = jnp.asarray(obs, jnp.float32)
     action = jnp.asarray(action, jnp.float32)
     next_obs = jnp.asarray(next_obs, jnp.float32)
@@ -76,17 +76,7 @@ def add(buf: ReplayBuffer, obs, action, reward, next_obs, terminated, truncated=
             f"replay.add: expected obs/next_obs {buf.obs.shape[-1:]} and action {buf.action.shape[-1:]} "
             f"for one transition (vmap for lanes), got {obs.shape}, {next_obs.shape}, {action.shape}"
         )
-    i = buf.pos
-    return ReplayBuffer(
-        obs=buf.obs.at[i].set(obs),
-        action=buf.action.at[i].set(action),
-        reward=buf.reward.at[i].set(jnp.asarray(reward, jnp.float32)),
-        next_obs=buf.next_obs.at[i].set(next_obs),
-        terminated=buf.terminated.at[i].set(jnp.asarray(terminated, bool)),
-        truncated=buf.truncated.at[i].set(jnp.asarray(truncated, bool)),
-        pos=(i + 1) % c,
-        size=jnp.minimum(buf.size + 1, c),
-    )
+    return _written(buf, buf.pos, 1, obs, action, reward, next_obs, terminated, truncated)
 
 
 def add_batch(buf: ReplayBuffer, obs, action, reward, next_obs, terminated, truncated) -> ReplayBuffer:
@@ -108,6 +98,13 @@ def add_batch(buf: ReplayBuffer, obs, action, reward, next_obs, terminated, trun
     if n > c:
         raise ValueError(f"replay.add_batch: {n} transitions do not fit a buffer of capacity {c}")
     idx = (buf.pos + jnp.arange(n, dtype=jnp.int32)) % c
+    return _written(buf, idx, n, obs, action, reward, next_obs, terminated, truncated)
+
+
+def _written(buf, idx, n, obs, action, reward, next_obs, terminated, truncated) -> ReplayBuffer:
+    """``buf`` with the transition(s) set at ``idx`` (a slot, or an (n,) array of slots), pos and
+    size advanced by ``n``."""
+    c = buf.capacity
     return ReplayBuffer(
         obs=buf.obs.at[idx].set(obs),
         action=buf.action.at[idx].set(action),

@@ -322,7 +322,8 @@ def test_ddpg_num_envs_steps_envs_together_in_order():
     assert (cfg.cycle_steps, cfg.cycles_per_eval, cfg.n_cycles) == (60, 2, 4)
     trainer = ddpg.make_train(cfg, ENV)
     state = trainer.init(TINY_KEYS[0], _lane(TINY_PARAMS, 0), ddpg.make_hparams(cfg, noise={"sigma": 0.3}))
-    assert state.obs.shape == (E, 2) and state.t.shape == (E,) and all(x.shape[0] == E for x in jax.tree.leaves(state.noise_state))
+    assert state.obs.shape == (E, 2) and state.t.shape == (E,)
+    assert all(x.shape[0] == E for x in jax.tree.leaves(state.noise_state))
     state, m = jax.jit(trainer.train_chunk, static_argnums=1)(state, cfg.n_cycles)
     n = cfg.total_steps
     assert int(state.env_steps) == n == int(state.buffer.size) and int(state.grad_steps) == 4 * cfg.train_steps

@@ -48,8 +48,8 @@ def test_noise_groups_in_one_program_equal_each_group_alone(tmp_path):
     final params are those of its group trained alone (merge=False), up to float rounding (XLA's
     kernels depend on the lane count: about 1e-7 here; long runs drift apart)."""
     cfg = compare.preset("fig3", "tiny", lep_h=(), ppo=False, gaussian=(0.2,), ou=(0.3,))
-    assert compare.families(cfg, cfg.groups()) == [("ddpg_gaussian", "ddpg_ou")]
-    assert compare.families(cfg, cfg.groups(), merge=False) == [("ddpg_gaussian",), ("ddpg_ou",)]
+    assert compare.families(cfg, cfg.groups(), merge=True) == [("ddpg_gaussian", "ddpg_ou")]
+    assert compare.families(cfg, cfg.groups()) == [("ddpg_gaussian",), ("ddpg_ou",)]
     merged, alone = tmp_path / "merged", tmp_path / "alone"
     assert compare.run(cfg, merged, verbose=False, merge=True)["finished"]
     assert compare.run(cfg, alone, verbose=False)["finished"]

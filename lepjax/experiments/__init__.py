@@ -86,8 +86,8 @@ def parse_overrides(fig: str, pairs) -> dict:
 def reproduce(fig: str, preset: str = "quick", out="runs", *, verbose: bool = True, max_chunks=None,
               merge: bool = False, **overrides) -> dict:
     """Run ``fig`` (skipping finished work, resuming cut-short groups), then write its figure and table.
-    ``merge``: the DDPG action-noise groups share one program (``compare.run``; off by default). Returns a summary
-    dict (``finished``, ``run_dir``, the figure's statistics)."""
+    ``merge``: the DDPG action-noise groups share one program (``compare.run``; off by default).
+    Returns a summary dict (``finished``, ``run_dir``, the figure's statistics)."""
     cfg = config(fig, preset, **overrides)
     d = run_dir(fig, out)
     if fig == "fig1":
@@ -108,7 +108,8 @@ def plot(fig: str, out="runs") -> dict:
 
 
 def script_main(fig: str, argv=None) -> int:
-    """The ``experiments/<fig>_*.py`` entry: ``--preset``, ``--out``, ``--print-config``, ``--plot-only``, ``--set``."""
+    """The ``experiments/<fig>_*.py`` entry: ``--preset``, ``--out``, ``--print-config``, ``--plot-only``,
+    ``--set``."""
     import argparse
     import dataclasses
     import json

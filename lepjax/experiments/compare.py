@@ -20,8 +20,8 @@ Run directory (all writes atomic): ``config.json`` (the config, metadata, git co
 files used), ``pipeline/`` (the continuous-learning pipeline that provides LEP1 / LEP2, see
 ``lepjax.lep.pipeline``), ``leps/h<h>.npz`` (LEPs for other window lengths, trained on the pipeline's
 data), ``groups/<name>.npz`` (curves of a finished group), ``ckpt/<name>.npz`` + ``.json`` (the
-state of an unfinished program after its last chunk; ``<a>+<b>`` for a shared one). Resuming gives the numbers of an uninterrupted
-run: the chunks are the same jitted program on the same state (tested).
+state of an unfinished program after its last chunk; ``<a>+<b>`` for a shared one). Resuming gives
+the numbers of an uninterrupted run: the chunks are the same jitted program on the same state (tested).
 
 Compilation: before the first group runs, every unfinished group's init and chunk programs are
 traced (one background thread: tracing holds the GIL) and compiled (``COMPILE_WORKERS`` threads),
@@ -88,7 +88,8 @@ class CompareConfig:
         if self.fig not in FIG_TASK:
             raise ValueError(f"compare: unknown figure {self.fig!r}; valid: {sorted(FIG_TASK)}")
         for name in ("instances", "seeds", "total_steps", "eval_every", "eval_episodes", "chunk_evals",
-                     "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ddpg_replay", "ddpg_train_steps", "ddpg_num_envs"):
+                     "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ddpg_replay", "ddpg_train_steps",
+                     "ddpg_num_envs"):
             common.positive_int("compare", name, getattr(self, name))
         for name in ("gaussian", "ou", "pink"):
             vals = tuple(float(v) for v in getattr(self, name))
@@ -209,7 +210,7 @@ ACTION_NOISE_GROUPS = ("ddpg_gaussian", "ddpg_ou", "ddpg_pink")
 """DDPG groups whose lanes can share one program through ``exploration.make_switch``."""
 
 
-def families(config: CompareConfig, groups, merge: bool = True) -> list:
+def families(config: CompareConfig, groups, merge: bool = False) -> list:
     """``groups`` (run order) as the programs that train them: tuples of group names. With ``merge``
     the DDPG action-noise groups among them form one program (``ACTION_NOISE_GROUPS``), else one each."""
     noise = [g for g in groups if g in ACTION_NOISE_GROUPS]
@@ -231,19 +232,22 @@ def _family_setup(config: CompareConfig, family: tuple):
     base = config.agent_config(family[0])
     procs = {g[5:]: ddpg.make_train(config.agent_config(g), env).noise for g in family}
     acfg = dataclasses.replace(base, exploration=exploration.make_switch(procs))
-    hps, lanes, keys, inst = [], [], [], []
-    all_inst = instances(config)
-    pair_keys = jax.random.split(jax.random.key(config.seed), config.instances * config.seeds)
-    for g in family:
-        v_of, i_of, s_of = _lanes(config, g)
-        per_value = [ddpg.make_hparams(acfg, noise={"branch": g[5:], "sigma": v}) for v in config.values(g)]
-        hps.append(jax.tree.map(lambda x: x[v_of], stack_params(per_value)))
-        inst.append(jax.tree.map(lambda x: x[i_of], all_inst))
-        keys.append(pair_keys[i_of * config.seeds + s_of])
-        lanes.append((v_of, i_of, s_of))
+    keys, inst, hps, lanes = zip(*(
+        _lane_args(config, g, [ddpg.make_hparams(acfg, noise={"branch": g[5:], "sigma": v}) for v in config.values(g)])
+        for g in family))
     cat = lambda *xs: jnp.concatenate(xs)  # noqa: E731
     trainer = ddpg.make_train(acfg, env)
-    return ddpg, acfg, env, trainer, cat(*keys), jax.tree.map(cat, *inst), jax.tree.map(cat, *hps), lanes
+    return ddpg, acfg, env, trainer, cat(*keys), jax.tree.map(cat, *inst), jax.tree.map(cat, *hps), list(lanes)
+
+
+def _lane_args(config: CompareConfig, group: str, hps_per_value: list):
+    """(keys, instances, hparams) stacked over the lanes of ``group``, and its (value, instance, seed)
+    lane indices; ``hps_per_value``: the hyperparameters of each of the group's values."""
+    v_of, i_of, s_of = _lanes(config, group)
+    hp = jax.tree.map(lambda x: x[v_of], stack_params(hps_per_value))
+    inst = jax.tree.map(lambda x: x[i_of], instances(config))
+    pair_keys = jax.random.split(jax.random.key(config.seed), config.instances * config.seeds)
+    return pair_keys[i_of * config.seeds + s_of], inst, hp, (v_of, i_of, s_of)
 
 
 def _group_setup(config: CompareConfig, group: str, model=None):
@@ -256,13 +260,9 @@ def _group_setup(config: CompareConfig, group: str, model=None):
         hps = [ddpg.make_hparams(acfg, noise={"model": model.params, "scale": v}) for v in config.values(group)]
     else:
         hps = [ddpg.make_hparams(acfg, noise={"sigma": v}) for v in config.values(group)]
-    v_of, i_of, s_of = _lanes(config, group)
-    hp = jax.tree.map(lambda x: x[v_of], stack_params(hps))
-    inst = jax.tree.map(lambda x: x[i_of], instances(config))
-    pair_keys = jax.random.split(jax.random.key(config.seed), config.instances * config.seeds)
-    keys = pair_keys[i_of * config.seeds + s_of]
+    keys, inst, hp, lanes = _lane_args(config, group, hps)
     trainer = agent.make_train(acfg, env)
-    return agent, acfg, env, trainer, keys, inst, hp, (v_of, i_of, s_of)
+    return agent, acfg, env, trainer, keys, inst, hp, lanes
 
 
 @dataclasses.dataclass
@@ -276,7 +276,7 @@ class _Prepared:
     env: object
     trainer: object
     args: tuple  # (keys, instances, hparams), stacked over lanes
-    lanes: tuple  # (value, instance, seed) index of every lane
+    lanes: list  # per group: its lanes' (value, instance, seed) indices
     init: sharding.LaneParallel
     chunk: sharding.LaneParallel
     compiled: concurrent.futures.Future = None  # set by _precompile
@@ -287,7 +287,8 @@ def _prepare(config: CompareConfig, group, model=None) -> _Prepared:
     family = (group,) if isinstance(group, str) else tuple(group)
     if len(family) > 1:
         if model is not None or any(g not in ACTION_NOISE_GROUPS for g in family):
-            raise ValueError(f"compare: only DDPG action-noise groups {ACTION_NOISE_GROUPS} share a program, got {family}")
+            raise ValueError(
+                f"compare: only DDPG action-noise groups {ACTION_NOISE_GROUPS} share a program, got {family}")
         agent, acfg, env, trainer, keys, inst, hp, lanes = _family_setup(config, family)
     else:
         agent, acfg, env, trainer, keys, inst, hp, lanes = _group_setup(config, family[0], model)
@@ -398,8 +399,8 @@ def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_ch
 def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge: bool = False) -> dict:
     """Every group of ``config`` into ``run_dir`` (resumable; a run_dir holds one config: another one
     raises). ``merge``: the unfinished DDPG action-noise groups train as one program (``families``;
-    the same computation per lane, rounding aside: see the module docstring). Returns {"finished": bool, "groups":
-    {name: finished}}."""
+    the same computation per lane, rounding aside: see the module docstring). Returns
+    {"finished": bool, "groups": {name: finished}}."""
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if cfg_path.exists():

@@ -39,10 +39,10 @@ def make_switch(processes: dict) -> NoiseProcess:
     for n, p in zip(names, procs):
         if not isinstance(p, NoiseProcess):
             raise ValueError(f"switch: branch {n!r} is not a NoiseProcess, got {type(p).__name__}")
-    sizes = {p.action_size for p in procs}
-    if len(sizes) != 1:
-        raise ValueError(f"switch: branches have different action sizes {dict(zip(names, (p.action_size for p in procs)))}")
-    act = sizes.pop()
+    sizes = {n: p.action_size for n, p in zip(names, procs)}
+    if len(set(sizes.values())) != 1:
+        raise ValueError(f"switch: branches have different action sizes {sizes}")
+    act = procs[0].action_size
 
     def make_params(branch=names[0], **overrides) -> SwitchParams:
         """The lane of ``branch``, with ``overrides`` for that branch's ``make_params`` (keywords)."""

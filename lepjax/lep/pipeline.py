@@ -51,8 +51,8 @@ the stage's done.json, then the rest of its folder. ``plan(config, out_dir)`` te
 
 Compilation. The MJX programs (PPO / DDPG training, the trajectory rollouts) of every stage that will
 run are traced (one background thread) and compiled (``COMPILE_WORKERS`` more) from the start
-(``precompile``), overlapping
-with each other and with the earlier stages; a stage's ``compile_s`` is the time it still waited.
+(``precompile``), overlapping with each other and with the earlier stages; a stage's ``compile_s``
+is the time it still waited.
 They are cached in-process (``_PROGRAMS``) by everything that shapes them, so a stage rerun in the
 same process (e.g. after a deleted done.json) does not recompile; the LEP params are an argument of
 the DDPG program, so a new LEP1 reuses it too.
@@ -250,8 +250,7 @@ _SELECT = ("seed", "rollout_episodes", "solved_only", "min_policies", "fallback_
 _LEP = ("seed", "lep_h", "lep_hidden", "lep_steps", "lep_eval_every", "lep_batch", "lep_lr", "lep_val_frac",
         "lep_val_windows")
 _DDPG = _COMMON + ("ddpg_steps", "ddpg_eval_every", "ddpg_rollout_steps", "ddpg_train_steps", "ddpg_num_envs",
-                   "ddpg_batch_size",
-                   "ddpg_replay", "lep_scale")
+                   "ddpg_batch_size", "ddpg_replay", "lep_scale")
 STAGE_FIELDS = {
     "ppo_reach": _COMMON + ("ppo_steps", "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ppo_eval_every"),
     "traj_reach": _SELECT,
