@@ -11,10 +11,14 @@
   fig6   task 4 circle + force, LEP2, 50 instances, + final-return distributions
   fig7   task 4 pooled over every parametrization (the runs of fig6, in the same directory)
 
-Run directories: ``<out>/fig1``, ``<out>/fig3`` ... ``<out>/task4`` (figs 6 and 7 share it); each
-LEP figure also holds the continuous-learning pipeline that produced its LEP (``pipeline/``).
+Run directories: ``<out>/fig1``, ``<out>/fig3`` ... ``<out>/task4`` (figs 6 and 7 share it). The
+continuous-learning pipeline that produces the LEPs runs once per pipeline config under ``out``
+(``pipeline_dir``: ``<out>/pipeline/<preset>-<hash of its config>``), so figs 3-6 share its PPO,
+LEP1, DDPG + LEP1 and LEP2 stages instead of training them once per figure.
 """
 import dataclasses
+import hashlib
+import json
 from pathlib import Path
 
 from lepjax.experiments import compare, report
@@ -34,6 +38,14 @@ def _check(fig):
         raise ValueError(f"unknown figure {fig!r}; valid: {list(FIGURES)} (or 'all')")
 
 
+def pipeline_dir(out, config) -> Path:
+    """Where the figures under ``out`` with ``config``'s pipeline config run it (one directory per config)."""
+    pcfg = config.pipeline_config().to_dict()
+    pcfg.pop("preset")
+    digest = hashlib.sha1(json.dumps(pcfg, sort_keys=True, default=str).encode()).hexdigest()[:10]
+    return Path(out) / "pipeline" / f"{config.pipeline_preset}-{digest}"
+
+
 def _fig1():
     from lepjax.experiments import fig1_pointmass  # noqa: PLC0415  (only when asked: its own module)
 
@@ -50,36 +62,52 @@ def config(fig: str, preset: str, **overrides):
     return compare.preset("fig6" if fig == "fig7" else fig, preset, **overrides)
 
 
+def _parse_value(pair, key, default, text):
+    try:
+        if isinstance(default, bool):
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError("expected true/false")
+            return text.lower() in ("true", "1")
+        if isinstance(default, tuple):
+            kind = int if default and all(isinstance(v, int) for v in default) else float
+            return tuple(kind(v) for v in text.split(",") if v.strip())
+        return type(default)(text)
+    except ValueError as e:
+        raise ValueError(f"override {pair!r}: bad value for {key} ({type(default).__name__}): {e}") from None
+
+
 def parse_overrides(fig: str, pairs) -> dict:
     """``["FIELD=VALUE", ...]`` (the CLI's ``--set``) as CompareConfig overrides, each value parsed as
-    its field's type: int, float, bool (true/false/1/0), str, or a comma-separated tuple (empty: ())."""
+    its field's type: int, float, bool (true/false/1/0), str, or a comma-separated tuple (empty: ()).
+    ``pipeline.FIELD=VALUE`` sets a field of the continuous-learning pipeline that makes the figure's
+    LEP (``PipelineConfig``; collected in ``pipeline_overrides``)."""
+    from lepjax.lep import pipeline as lep_pipeline  # noqa: PLC0415
+
     _check(fig)
     pairs = list(pairs or ())
     if fig == "fig1" and pairs:
         raise ValueError(f"fig1 takes no overrides, got {pairs}")
-    fields = {f.name: f for f in dataclasses.fields(compare.CompareConfig) if f.name not in ("fig", "preset")}
-    out = {}
+    fields = {f.name: f for f in dataclasses.fields(compare.CompareConfig)
+              if f.name not in ("fig", "preset", "pipeline_overrides")}
+    pipe_fields = {f.name: f for f in dataclasses.fields(lep_pipeline.PipelineConfig) if f.name != "preset"}
+    out, pipe = {}, {}
     for pair in pairs:
         key, sep, text = pair.partition("=")
         key, text = key.strip(), text.strip()
         if not sep:
             raise ValueError(f"override {pair!r} is not FIELD=VALUE")
+        if key.startswith("pipeline."):
+            name = key[len("pipeline."):]
+            if name not in pipe_fields:
+                raise ValueError(f"unknown pipeline field {name!r} in {pair!r}; valid: {sorted(pipe_fields)}")
+            pipe[name] = _parse_value(pair, key, pipe_fields[name].default, text)
+            continue
         if key not in fields:
-            raise ValueError(f"unknown config field {key!r} in {pair!r}; valid: {sorted(fields)}")
-        default = fields[key].default
-        try:
-            if isinstance(default, bool):
-                if text.lower() not in ("true", "false", "1", "0"):
-                    raise ValueError("expected true/false")
-                value = text.lower() in ("true", "1")
-            elif isinstance(default, tuple):
-                kind = int if default and all(isinstance(v, int) for v in default) else float
-                value = tuple(kind(v) for v in text.split(",") if v.strip())
-            else:
-                value = type(default)(text)
-        except ValueError as e:
-            raise ValueError(f"override {pair!r}: bad value for {key} ({type(default).__name__}): {e}") from None
-        out[key] = value
+            raise ValueError(f"unknown config field {key!r} in {pair!r}; valid: {sorted(fields)} "
+                             "or pipeline.<field>")
+        out[key] = _parse_value(pair, key, fields[key].default, text)
+    if pipe:
+        out["pipeline_overrides"] = tuple(sorted(pipe.items()))
     return out
 
 
@@ -94,7 +122,8 @@ def reproduce(fig: str, preset: str = "quick", out="runs", *, verbose: bool = Tr
         summary = _fig1().run(d, preset, overrides=overrides or None, verbose=verbose)
         _fig1().plot(d)
         return {"finished": True, "run_dir": str(d), "summary": summary}
-    status = compare.run(cfg, d, max_chunks=max_chunks, verbose=verbose, merge=merge)
+    status = compare.run(cfg, d, max_chunks=max_chunks, verbose=verbose, merge=merge,
+                         pipeline_dir=pipeline_dir(out, cfg))
     out_stats = plot(fig, out) if status["finished"] else None
     return {"finished": status["finished"], "run_dir": str(d), "groups": status["groups"], "stats": out_stats}
 
@@ -137,5 +166,6 @@ def script_main(fig: str, argv=None) -> int:
     return 0
 
 
-__all__ = ["script_main", "FIGURES", "PRESETS", "config", "parse_overrides", "reproduce", "plot", "run_dir", "compare",
+__all__ = ["script_main", "FIGURES", "PRESETS", "config", "parse_overrides", "reproduce", "plot", "run_dir",
+           "pipeline_dir", "compare",
            "report"]

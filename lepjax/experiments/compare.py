@@ -18,8 +18,9 @@ paired comparisons across methods).
 
 Run directory (all writes atomic): ``config.json`` (the config, metadata, git commit, seeds, the LEP
 files used), ``pipeline/`` (the continuous-learning pipeline that provides LEP1 / LEP2, see
-``lepjax.lep.pipeline``), ``leps/h<h>.npz`` (LEPs for other window lengths, trained on the pipeline's
-data), ``groups/<name>.npz`` (curves of a finished group), ``ckpt/<name>.npz`` + ``.json`` (the
+``lepjax.lep.pipeline``, with ``leps/<stage>_h<h>.npz``: LEPs for other window lengths, trained on the
+pipeline's data; ``run(pipeline_dir=...)`` puts it elsewhere, e.g. shared by figures),
+``groups/<name>.npz`` (curves of a finished group), ``ckpt/<name>.npz`` + ``.json`` (the
 state of an unfinished program after its last chunk; ``<a>+<b>`` for a shared one). Resuming gives
 the numbers of an uninterrupted run: the chunks are the same jitted program on the same state (tested).
 
@@ -56,6 +57,14 @@ SIGMA_GRID = (0.05, 0.1, 0.2, 0.3, 0.5)  # SPEC section 6: Gaussian, OU (and pin
 H_GRID = (10, 25, 50, 100)  # SPEC section 6: LEP window lengths (suggested)
 PAPER_INSTANCES = {"fig3": 6, "fig4": 6, "fig5": 18, "fig6": 50, "fig7": 50}  # paper Figs. 3-7
 PAPER_SEEDS = 3  # SPEC section 6: at least 3 seeds per instance (the paper never says)
+PAPER_MAX_LANES = 300
+"""Most lanes per program in the ``paper`` preset (ours). A DDPG lane's state is about 170 MiB (its
+1e6-transition replay ring), so 300 lanes hold about 50 GiB: they fit one 80 GB H100. On an H100,
+300 lanes x 8 envs stepped at 710 k env-steps/s (BENCHMARKS.md). Fig. 6's 750-lane noise groups run
+as 3 blocks of 250."""
+MEMORY_FRACTION = 0.9
+"""A program whose train state needs more than this fraction of a device's memory limit is refused
+before it starts (ours: XLA needs the rest for temporaries)."""
 COMPILE_WORKERS = lep_pipeline.COMPILE_WORKERS  # threads compiling groups ahead of their run
 
 
@@ -77,20 +86,25 @@ class CompareConfig:
     ppo_n_steps: int = 2048
     ppo_minibatches: int = 32
     ppo_epochs: int = 10
+    ppo_num_envs: int = 1  # envs per PPO lane (PPOConfig.num_envs; an update is ppo_n_steps x this)
     ddpg_replay: int = 1_000_000
     ddpg_train_steps: int = 50
     ddpg_num_envs: int = 1  # envs per DDPG lane (DDPGConfig.num_envs; Baselines: 1)
+    max_lanes: int = 0  # most lanes per program (0: no limit); a bigger group runs as equal blocks in turn
     seed: int = 0
     instance_seed: int = 1000  # instances differ from the pipeline's (fold_in salt per task as there)
     pipeline_preset: str = "paper"  # the lep.pipeline preset whose LEP1 / LEP2 (and data) are used
+    pipeline_overrides: tuple = ()  # ((PipelineConfig field, value), ...) on top of that preset
 
     def __post_init__(self):
         if self.fig not in FIG_TASK:
             raise ValueError(f"compare: unknown figure {self.fig!r}; valid: {sorted(FIG_TASK)}")
         for name in ("instances", "seeds", "total_steps", "eval_every", "eval_episodes", "chunk_evals",
-                     "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ddpg_replay", "ddpg_train_steps",
-                     "ddpg_num_envs"):
+                     "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ppo_num_envs", "ddpg_replay",
+                     "ddpg_train_steps", "ddpg_num_envs"):
             common.positive_int("compare", name, getattr(self, name))
+        if isinstance(self.max_lanes, bool) or not isinstance(self.max_lanes, (int, np.integer)) or self.max_lanes < 0:
+            raise ValueError(f"compare: max_lanes must be an int >= 0 (0: no limit), got {self.max_lanes!r}")
         for name in ("gaussian", "ou", "pink"):
             vals = tuple(float(v) for v in getattr(self, name))
             if any(not v > 0 for v in vals):
@@ -99,7 +113,11 @@ class CompareConfig:
         object.__setattr__(self, "lep_h", tuple(common.positive_int("compare", "lep_h", h) for h in self.lep_h))
         if not (self.gaussian or self.ou or self.pink or self.lep_h or self.ppo):
             raise ValueError("compare: no method to run (every grid is empty and ppo is off)")
-        lep_pipeline.preset(self.pipeline_preset)  # validates the name
+        pairs = tuple(self.pipeline_overrides)
+        if any(not (isinstance(kv, (tuple, list)) and len(kv) == 2 and isinstance(kv[0], str)) for kv in pairs):
+            raise ValueError(f"compare: pipeline_overrides must be (field, value) pairs, got {self.pipeline_overrides!r}")
+        object.__setattr__(self, "pipeline_overrides", tuple((str(k), v) for k, v in pairs))
+        self.pipeline_config()  # validates the preset name and the overrides
         for g in self.groups():  # the agents check grid divisibility (eval_every vs 100 / ppo_n_steps)
             self.agent_config(g, lep_config=LEPConfig(17, 7, h=self.lep_h[0]) if g.startswith("lep") else None)
         if (self.total_steps // self.eval_every) % self.chunk_evals:
@@ -109,6 +127,10 @@ class CompareConfig:
     @property
     def task(self) -> str:
         return FIG_TASK[self.fig][0]
+
+    def pipeline_config(self) -> lep_pipeline.PipelineConfig:
+        """The continuous-learning pipeline that provides this figure's LEP."""
+        return lep_pipeline.preset(self.pipeline_preset, **dict(self.pipeline_overrides))
 
     @property
     def lep_stage(self) -> str:
@@ -129,8 +151,8 @@ class CompareConfig:
     def agent_config(self, group: str, lep_config=None):
         common_kw = dict(total_steps=self.total_steps, eval_every=self.eval_every, eval_episodes=self.eval_episodes)
         if group == "ppo":
-            return ppo.make_config("baselines", n_steps=self.ppo_n_steps, n_minibatches=self.ppo_minibatches,
-                                   n_epochs=self.ppo_epochs, **common_kw)
+            return ppo.make_config("baselines", n_steps=self.ppo_n_steps, num_envs=self.ppo_num_envs,
+                                   n_minibatches=self.ppo_minibatches, n_epochs=self.ppo_epochs, **common_kw)
         noise = make_lep_noise(lep_config) if group.startswith("lep") else group[5:]
         return ddpg.make_config("baselines", exploration=noise, train_steps=self.ddpg_train_steps,
                                 num_envs=self.ddpg_num_envs,
@@ -140,7 +162,7 @@ class CompareConfig:
         return dataclasses.asdict(self)
 
 
-LATER_FIELDS = {"ddpg_num_envs": 1}
+LATER_FIELDS = {"ddpg_num_envs": 1, "ppo_num_envs": 1, "max_lanes": 0, "pipeline_overrides": []}
 """CompareConfig fields added after runs were first stored, with the value those runs had."""
 
 
@@ -159,7 +181,8 @@ def preset(fig: str, name: str, **overrides) -> CompareConfig:
         "quick": dict(instances=2, seeds=1, total_steps=25_600, eval_every=6_400, eval_episodes=2,
                       gaussian=(0.2,), ou=(0.2,), lep_h=(lep_pipeline.PRESETS["tiny"]["lep_h"],), ppo=True,
                       ppo_n_steps=256, ppo_minibatches=4, ppo_epochs=4, chunk_evals=2, pipeline_preset="tiny"),
-        "paper": dict(instances=PAPER_INSTANCES[fig], seeds=PAPER_SEEDS, pink=SIGMA_GRID, chunk_evals=4),
+        "paper": dict(instances=PAPER_INSTANCES[fig], seeds=PAPER_SEEDS, pink=SIGMA_GRID, chunk_evals=4,
+                      max_lanes=PAPER_MAX_LANES),
     }
     if name not in presets:
         raise ValueError(f"compare: unknown preset {name!r}; valid: {sorted(presets)}")
@@ -168,17 +191,18 @@ def preset(fig: str, name: str, **overrides) -> CompareConfig:
 
 # --------------------------------------------------------------------------- LEP models
 
-def lep_model(config: CompareConfig, run_dir: Path, h: int, verbose=True):
+def lep_model(config: CompareConfig, run_dir: Path, h: int, verbose=True, pipeline_dir=None):
     """The LEP of window length h: the pipeline's LEP1 / LEP2 if h is the pipeline's, else one trained
-    with the pipeline's LEP settings on the same data (cached in ``run_dir/leps``). Returns (model, record)."""
-    pcfg = lep_pipeline.preset(config.pipeline_preset)
-    pdir = run_dir / "pipeline"
+    with the pipeline's LEP settings on the same data (cached in ``<pipeline_dir>/leps``). The pipeline
+    runs (or resumes) in ``pipeline_dir``, default ``run_dir/pipeline``. Returns (model, record)."""
+    pcfg = config.pipeline_config()
+    pdir = Path(run_dir) / "pipeline" if pipeline_dir is None else Path(pipeline_dir)
     lep_pipeline.run_pipeline(pcfg, pdir, until=config.lep_stage, verbose=verbose)
     env = envs.make(config.task)
     if h == pcfg.lep_h:
         path = pdir / config.lep_stage / "lep.npz"
     else:
-        path = run_dir / "leps" / f"{config.lep_stage}_h{h}.npz"
+        path = pdir / "leps" / f"{config.lep_stage}_h{h}.npz"
         if not path.exists():
             data = load(pdir / LEP_DATA_STAGE[config.lep_stage] / "dataset.npz")
             key = jax.random.fold_in(jax.random.key(pcfg.seed), 7000 + h)
@@ -265,11 +289,23 @@ def _group_setup(config: CompareConfig, group: str, model=None):
     return agent, acfg, env, trainer, keys, inst, hp, lanes
 
 
+def lane_blocks(n_lanes: int, max_lanes: int) -> list:
+    """``[(start, stop), ...]``: ``n_lanes`` lanes in the fewest blocks of at most ``max_lanes`` (0: one
+    block), as equal as possible; every block is padded to the first one's size, so one program runs
+    them all."""
+    if not max_lanes or n_lanes <= max_lanes:
+        return [(0, n_lanes)]
+    n_blocks = -(-n_lanes // max_lanes)
+    size = -(-n_lanes // n_blocks)
+    return [(a, min(a + size, n_lanes)) for a in range(0, n_lanes, size)]
+
+
 @dataclasses.dataclass
 class _Prepared:
     """One program's setup (a group, or a family of groups) and its two lane-parallel programs (kept,
     so their jit caches are reused). ``lanes``: (value, instance, seed) of every lane; for a family a
-    list of those, one per group, the groups' lanes concatenated in order."""
+    list of those, one per group, the groups' lanes concatenated in order. ``blocks``: the lane ranges
+    run one after the other (``lane_blocks``; one block unless ``max_lanes`` splits the lanes)."""
     family: tuple
     agent: object
     acfg: object
@@ -279,7 +315,21 @@ class _Prepared:
     lanes: list  # per group: its lanes' (value, instance, seed) indices
     init: sharding.LaneParallel
     chunk: sharding.LaneParallel
+    blocks: list = None
     compiled: concurrent.futures.Future = None  # set by _precompile
+
+    @property
+    def n_lanes(self) -> int:
+        return sum(len(v_of) for v_of, _, _ in self.lanes)
+
+    def block_args(self, k: int) -> tuple:
+        """(keys, instances, hparams) of block ``k``, padded to the block size with copies of its first lane."""
+        a, b = self.blocks[k]
+        if len(self.blocks) == 1:
+            return self.args
+        extra = (self.blocks[0][1] - self.blocks[0][0]) - (b - a)
+        pad = lambda x: jnp.concatenate([x[a:b]] + [jnp.repeat(x[a:a + 1], extra, axis=0)] * (extra > 0))  # noqa: E731
+        return jax.tree.map(pad, self.args)
 
 
 def _prepare(config: CompareConfig, group, model=None) -> _Prepared:
@@ -295,7 +345,9 @@ def _prepare(config: CompareConfig, group, model=None) -> _Prepared:
         lanes = [lanes]
     init = sharding.lane_parallel(trainer.init, keep_padded=False)
     chunk = sharding.lane_parallel(trainer.train_chunk, static_argnums=1, keep_padded=False)
-    return _Prepared(family, agent, acfg, env, trainer, (keys, inst, hp), lanes, init, chunk)
+    p = _Prepared(family, agent, acfg, env, trainer, (keys, inst, hp), lanes, init, chunk)
+    p.blocks = lane_blocks(p.n_lanes, config.max_lanes)
+    return p
 
 
 def _n_cycles(config, acfg):
@@ -323,9 +375,10 @@ def _precompile(config: CompareConfig, prepared: list, workers: int = COMPILE_WO
     def trace_all():
         for p in prepared:
             try:
-                lowered = [p.init.lower(*p.args)]  # on the arguments as the call places them
+                args = p.block_args(0)  # every block has its shapes
+                lowered = [p.init.lower(*args)]  # on the arguments as the call places them
                 placed = lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=p.chunk.sharding)  # noqa: E731
-                state = jax.tree.map(placed, jax.eval_shape(p.init.jitted, *p.args))
+                state = jax.tree.map(placed, jax.eval_shape(p.init.jitted, *args))
                 lowered.append(p.chunk.jitted.lower(state, _n_cycles(config, p.acfg)))
             except BaseException as e:  # noqa: BLE001  (the run then compiles, and raises, itself)
                 p.compiled.set_exception(e)
@@ -336,12 +389,65 @@ def _precompile(config: CompareConfig, prepared: list, workers: int = COMPILE_WO
     threading.Thread(target=trace_all, name="lepjax-trace", daemon=True).start()
 
 
+def _device_memory_limit():
+    """The smallest ``bytes_limit`` of the visible devices, or None where the backend reports none (CPU)."""
+    limits = [m["bytes_limit"] for m in sharding.device_summary()["memory"] if m and "bytes_limit" in m]
+    return min(limits) if limits else None
+
+
+def check_memory(name: str, p: _Prepared, state_shape) -> int:
+    """The bytes per device of one block's train state; ValueError naming the program, its lanes and the
+    ``max_lanes`` that would fit, if that exceeds ``MEMORY_FRACTION`` of a device's memory limit."""
+    total = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(state_shape))  # key<fry>: 8
+    per_device = -(-total // p.init.n_devices)
+    limit = _device_memory_limit()
+    if limit is not None and per_device > MEMORY_FRACTION * limit:
+        size = p.blocks[0][1] - p.blocks[0][0]
+        fit = int(MEMORY_FRACTION * limit * p.init.n_devices // (total / size))
+        raise ValueError(
+            f"compare: program {name} ({p.n_lanes} lanes, blocks of {size}) needs {total / 2**30:.1f} GiB of "
+            f"train state, {per_device / 2**30:.1f} GiB per device, over {MEMORY_FRACTION:.0%} of the "
+            f"{limit / 2**30:.1f} GiB device limit; set max_lanes <= {max(fit, 1)} (--set max_lanes=N), "
+            "a smaller ddpg_replay, or use more devices")
+    return per_device
+
+
+def _run_block(config, run_dir, p, k, tag, budget, verbose):
+    """Train block ``k`` of ``p`` from its checkpoint ``ckpt/<tag>`` for at most ``budget`` chunks (None:
+    all). Returns (final state or None if unfinished, chunks run in this call)."""
+    init, chunk = p.init, p.chunk
+    args = p.block_args(k)
+    n_cycles, n_chunks = _n_cycles(config, p.acfg), p.acfg.n_evals // config.chunk_evals
+    ckpt, ckpt_meta = run_dir / "ckpt" / f"{tag}.npz", run_dir / "ckpt" / f"{tag}.json"
+    check_memory(tag, p, jax.eval_shape(init.jitted, *args))
+    done = 0
+    if ckpt_meta.exists():
+        meta = json.loads(ckpt_meta.read_text())
+        like = init(*args)  # the template (typed keys need real arrays, not eval_shape)
+        state, done = common.load_state(ckpt, like), int(meta["chunks_done"])
+        if verbose:
+            print(f"[{tag}] resuming after chunk {done}/{n_chunks}", flush=True)
+    else:
+        state = init(*args)
+    a, b = p.blocks[k]
+    todo = n_chunks - done if budget is None else min(n_chunks - done, budget)
+    for _ in lep_pipeline._progress(range(todo), todo, f"{config.fig} {tag} ({b - a} lanes)", verbose):
+        state, _ = chunk(state, n_cycles)
+        jax.block_until_ready(state)
+        done += 1
+        common.save_state(ckpt, state)
+        atomic_write_text(ckpt_meta, json.dumps({"chunks_done": done, "n_chunks": n_chunks}))
+    return (state if done == n_chunks else None), todo
+
+
 def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_chunks=None, verbose=True,
               prepared: _Prepared = None):
     """Train one group, or a family of action-noise groups as one program (a tuple of names), resuming
     from its checkpoint; write ``groups/<group>.npz`` for each. ``max_chunks``: stop after that many
     chunks in this call (as an interruption would), leaving the checkpoint. ``prepared``: its setup
-    from ``_prepare`` (possibly compiling in the background). Returns True when it is finished."""
+    from ``_prepare`` (possibly compiling in the background). With several lane blocks (``max_lanes``)
+    each block has its own checkpoint (``ckpt/<name>.block<k>``); a finished block keeps its curves and
+    params there until the last one is done. Returns True when it is finished."""
     family = (group,) if isinstance(group, str) else tuple(group)
     outs = [run_dir / "groups" / f"{g}.npz" for g in family]
     if all(o.exists() for o in outs):
@@ -354,52 +460,61 @@ def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_ch
             p.compiled.result()
         except BaseException:  # noqa: BLE001  (compiled again below, where the error surfaces)
             pass
-    agent, acfg, env, trainer, init, chunk = p.agent, p.acfg, p.env, p.trainer, p.init, p.chunk
-    keys, inst, hp = p.args
-    n_lanes = sum(len(v_of) for v_of, _, _ in p.lanes)
     name = "+".join(family)
-    n_cycles = _n_cycles(config, acfg)
-    n_chunks = acfg.n_evals // config.chunk_evals
-    ckpt, ckpt_meta = run_dir / "ckpt" / f"{name}.npz", run_dir / "ckpt" / f"{name}.json"
-    done = 0
-    if ckpt_meta.exists():
-        meta = json.loads(ckpt_meta.read_text())
-        like = init(keys, inst, hp)  # the template (typed keys need real arrays, not eval_shape)
-        state, done = common.load_state(ckpt, like), int(meta["chunks_done"])
-        if verbose:
-            print(f"[{name}] resuming after chunk {done}/{n_chunks}", flush=True)
-    else:
-        state = init(keys, inst, hp)
-    t0 = time.perf_counter()
-    todo = n_chunks - done if max_chunks is None else min(n_chunks - done, max_chunks)
-    for _ in lep_pipeline._progress(range(todo), todo, f"{config.fig} {name} ({n_lanes} lanes)", verbose):
-        state, _ = chunk(state, n_cycles)
-        jax.block_until_ready(state)
-        done += 1
-        common.save_state(ckpt, state)
-        atomic_write_text(ckpt_meta, json.dumps({"chunks_done": done, "n_chunks": n_chunks}))
-    if done < n_chunks:
-        return False
-    curve = np.asarray(state.curve, np.float64) / env.episode_length
-    params, seconds, a = agent.params_of(state), time.perf_counter() - t0, 0
+    tags = [name] if len(p.blocks) == 1 else [f"{name}.block{k}" for k in range(len(p.blocks))]
+    t0, budget = time.perf_counter(), max_chunks
+    curves, params = [], []
+    for k, tag in enumerate(tags):
+        done_path, params_path = run_dir / "ckpt" / f"{tag}.done.npz", run_dir / "ckpt" / f"{tag}.params.npz"
+        if done_path.exists():  # a finished block of several
+            like = p.agent.params_of(jax.eval_shape(p.init.jitted, *p.block_args(k)))
+            params.append(common.load_state(params_path, like))
+            with np.load(done_path) as f:
+                curves.append(f["curve"])
+            continue
+        if budget is not None and budget <= 0:
+            return False
+        state, ran = _run_block(config, run_dir, p, k, tag, budget, verbose)
+        budget = None if budget is None else budget - ran
+        if state is None:
+            return False
+        a, b = p.blocks[k]
+        curve = np.asarray(state.curve, np.float64)[: b - a] / p.env.episode_length
+        par = jax.tree.map(lambda x: x[: b - a], p.agent.params_of(state))
+        if len(tags) > 1:  # keep the block's results, then drop its checkpoint
+            common.save_state(params_path, p.agent.params_of(state))
+            buf = io.BytesIO()
+            np.savez(buf, curve=curve)
+            atomic_write_bytes(done_path, buf.getvalue())
+            (run_dir / "ckpt" / f"{tag}.npz").unlink(missing_ok=True)
+            (run_dir / "ckpt" / f"{tag}.json").unlink(missing_ok=True)
+        curves.append(curve)
+        params.append(par)
+        del state
+    curve = np.concatenate(curves)
+    params = jax.tree.map(lambda *xs: jnp.concatenate([x[: b - a] for x, (a, b) in zip(xs, p.blocks)]), *params)
+    seconds, a = time.perf_counter() - t0, 0
     for g, out, (v_of, i_of, s_of) in zip(family, outs, p.lanes):
         b = a + len(v_of)
         buf = io.BytesIO()
-        np.savez(buf, curve=curve[a:b], eval_steps=trainer.eval_steps, values=np.asarray(config.values(g)),
+        np.savez(buf, curve=curve[a:b], eval_steps=p.trainer.eval_steps, values=np.asarray(config.values(g)),
                  lane_value=v_of, lane_instance=i_of, lane_seed=s_of, threshold=envs.threshold(config.task),
-                 seconds=seconds, program="+".join(family))
+                 seconds=seconds, program="+".join(family), blocks=np.asarray(p.blocks))
         common.save_state(run_dir / "groups" / f"{g}_params.npz", jax.tree.map(lambda x: x[a:b], params))
         atomic_write_bytes(out, buf.getvalue())  # after its params: the npz marks the group finished
         a = b
-    ckpt.unlink(missing_ok=True)
-    ckpt_meta.unlink(missing_ok=True)
+    for tag in tags:
+        for suffix in (".npz", ".json", ".done.npz", ".params.npz"):
+            (run_dir / "ckpt" / f"{tag}{suffix}").unlink(missing_ok=True)
     return True
 
 
-def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge: bool = False) -> dict:
+def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge: bool = False,
+        pipeline_dir=None) -> dict:
     """Every group of ``config`` into ``run_dir`` (resumable; a run_dir holds one config: another one
     raises). ``merge``: the unfinished DDPG action-noise groups train as one program (``families``;
-    the same computation per lane, rounding aside: see the module docstring). Returns
+    the same computation per lane, rounding aside: see the module docstring). ``pipeline_dir``: where
+    the continuous-learning pipeline runs (``lep_model``; figures that share it train it once). Returns
     {"finished": bool, "groups": {name: finished}}."""
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
@@ -418,7 +533,7 @@ def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge:
     _precompile(config, list(prepared.values()))
     for group in config.groups():
         if group.startswith("lep"):
-            models[group], leps[group] = lep_model(config, run_dir, int(group[5:]), verbose)
+            models[group], leps[group] = lep_model(config, run_dir, int(group[5:]), verbose, pipeline_dir)
     if not cfg_path.exists():
         _write_config(config, cfg_path, leps, progs)
     lep_groups = {f: _prepare(config, f[0], models[f[0]]) for f in progs if f[0].startswith("lep")}

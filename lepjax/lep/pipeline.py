@@ -158,6 +158,7 @@ class PipelineConfig:
     ppo_n_steps: int = 2048
     ppo_minibatches: int = 32
     ppo_epochs: int = 10
+    ppo_num_envs: int = 1  # envs per lane (PPOConfig.num_envs; an update is ppo_n_steps x this; Baselines: 1)
     ppo_eval_every: int = PAPER_EVAL_EVERY
     # DDPG + LEP1 on tasks 2 and 3 (Baselines DDPG preset otherwise)
     ddpg_steps: int = PAPER_DDPG_STEPS
@@ -221,8 +222,8 @@ class PipelineConfig:
         return self.instances * self.seeds_per_instance
 
     def ppo_config(self) -> ppo.PPOConfig:
-        return ppo.make_config("baselines", n_steps=self.ppo_n_steps, n_minibatches=self.ppo_minibatches,
-                               n_epochs=self.ppo_epochs, total_steps=self.ppo_steps, eval_every=self.ppo_eval_every,
+        return ppo.make_config("baselines", n_steps=self.ppo_n_steps, num_envs=self.ppo_num_envs,
+                               n_minibatches=self.ppo_minibatches, n_epochs=self.ppo_epochs, total_steps=self.ppo_steps, eval_every=self.ppo_eval_every,
                                eval_episodes=self.eval_episodes)
 
     def ddpg_config(self, exploration) -> ddpg.DDPGConfig:
@@ -252,7 +253,8 @@ _LEP = ("seed", "lep_h", "lep_hidden", "lep_steps", "lep_eval_every", "lep_batch
 _DDPG = _COMMON + ("ddpg_steps", "ddpg_eval_every", "ddpg_rollout_steps", "ddpg_train_steps", "ddpg_num_envs",
                    "ddpg_batch_size", "ddpg_replay", "lep_scale")
 STAGE_FIELDS = {
-    "ppo_reach": _COMMON + ("ppo_steps", "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ppo_eval_every"),
+    "ppo_reach": _COMMON + ("ppo_steps", "ppo_n_steps", "ppo_minibatches", "ppo_epochs", "ppo_num_envs",
+                            "ppo_eval_every"),
     "traj_reach": _SELECT,
     "lep1": _LEP,
     "ddpg_lep1_force": _DDPG,
@@ -263,7 +265,7 @@ STAGE_FIELDS = {
 """The PipelineConfig fields each stage uses: its done.json config, compared on resume."""
 
 
-LATER_FIELDS = {"ddpg_num_envs": 1}
+LATER_FIELDS = {"ddpg_num_envs": 1, "ppo_num_envs": 1}
 """PipelineConfig fields added after stages were first stored, with the value those stages had."""
 
 
