@@ -239,9 +239,10 @@ def main(argv=None):
     r.add_argument("fig", help="fig1, fig3, fig4, fig5, fig6, fig7 or all")
     r.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"])
     r.add_argument("--out", default=None, help="default runs/<preset>")
-    r.add_argument("--merge-noise-groups", action="store_true",
-                   help="train the DDPG Gaussian / OU / pink groups as one program (faster on a GPU; float "
-                        "rounding then differs from separate programs, so long runs give other numbers)")
+    r.add_argument("--merge-groups", "--merge-noise-groups", dest="merge_noise_groups", action="store_true",
+                   help="train the DDPG Gaussian / OU / pink groups as one program, and the DDPG + LEP groups "
+                        "as another (faster on a GPU; float rounding then differs from separate programs, "
+                        "so long runs give other numbers)")
     r.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                    help="override fields of the figure's config (lepjax.experiments.compare.CompareConfig), "
                         "e.g. --set ddpg_num_envs=8 ddpg_train_steps=100 gaussian=0.1,0.2")

@@ -71,6 +71,36 @@ def test_noise_groups_in_one_program_equal_each_group_alone(tmp_path):
     assert json.loads((merged / "config.json").read_text())["programs"] == ["ddpg_gaussian+ddpg_ou"]
 
 
+def test_lep_groups_in_one_program_equal_each_group_alone(tmp_path):
+    """run(merge=True) also trains the DDPG + LEP groups of several h as one switch program (every
+    lane carries each LEP, and samples its own group's); each lane matches its group run alone, up to
+    float rounding. Both runs share one pipeline directory, so the pipeline is trained once. The LSTM
+    steps fuse differently among 2 branches, so rounding grows faster than for the action-noise groups:
+    measured 6e-8 at the first evaluation (200 steps), 1e-6 at the second, 3e-5 in the weights. A
+    wrong branch, model or observation would differ by orders of magnitude more."""
+    cfg = compare.preset("fig3", "tiny", gaussian=(), ou=(), ppo=False, lep_h=(10, 5))
+    assert compare.families(cfg, cfg.groups(), merge=True) == [("lep_h10", "lep_h5")]
+    pipe, merged, alone = tmp_path / "pipe", tmp_path / "merged", tmp_path / "alone"
+    assert compare.run(cfg, merged, verbose=False, merge=True, pipeline_dir=pipe)["finished"]
+    assert compare.run(cfg, alone, verbose=False, pipeline_dir=pipe)["finished"]
+    ga, gb = compare.load_groups(merged), compare.load_groups(alone)
+    assert sorted(ga) == sorted(gb) == ["lep_h10", "lep_h5"]
+    assert str(ga["lep_h5"]["program"]) == "lep_h10+lep_h5"
+    for g in ga:
+        np.testing.assert_allclose(ga[g]["curve"][:, 0], gb[g]["curve"][:, 0], rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(ga[g]["curve"], gb[g]["curve"], rtol=1e-4, atol=1e-5)
+        pa, pb = np.load(merged / "groups" / f"{g}_params.npz"), np.load(alone / "groups" / f"{g}_params.npz")
+        for k in pa.files:
+            if pa[k].dtype.kind in "fc":
+                np.testing.assert_allclose(pa[k], pb[k], rtol=1e-3, atol=3e-4)
+    pa, pb = np.load(merged / "groups" / "lep_h10_params.npz"), np.load(merged / "groups" / "lep_h5_params.npz")
+    assert any(pa[k].dtype.kind == "f" and not np.array_equal(pa[k], pb[k]) for k in pa.files)  # other LEPs
+    meta = json.loads((merged / "config.json").read_text())
+    assert meta["programs"] == ["lep_h10+lep_h5"] and meta["leps"]["lep_h5"]["path"].startswith(str(pipe))
+    with pytest.raises(ValueError, match="share a program"):
+        compare._prepare(cfg, ("lep_h10", "lep_h5"))  # no models
+
+
 def test_reproduce_fig3_tiny_writes_figure_table_and_replots(tmp_path):
     r = experiments.reproduce("fig3", "tiny", tmp_path, verbose=False)
     d = tmp_path / "fig3"

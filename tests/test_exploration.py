@@ -460,3 +460,19 @@ def test_switch_lane_equals_its_process_alone():
         make_switch({"a": make_noise("gaussian", 2), "b": make_noise("gaussian", 3)})
     with pytest.raises(ValueError, match="non-empty dict"):
         make_switch({})
+    # defaults: every lane's copy of a branch is built with them, the lane's own overrides on top
+    sw = make_switch(procs, defaults={"ou": {"sigma": 0.7}})
+    assert float(sw.make_params(branch="gaussian").branches[1].sigma) == pytest.approx(0.7)
+    assert float(sw.make_params(branch="ou", sigma=0.1).branches[1].sigma) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="defaults must map branch names"):
+        make_switch(procs, defaults={"brown": {}})
+    # the observation the branches take (LEP: the raw one) is the switch's; mixed ones are refused
+
+    class Raw(type(procs["ou"])):
+        __slots__ = ()
+        obs_input = "raw"
+
+    raw = Raw(*procs["ou"])
+    assert make_switch({"a": raw, "b": raw}).obs_input == "raw" and not hasattr(sw, "obs_input")
+    with pytest.raises(ValueError, match="different observations"):
+        make_switch({"a": raw, "b": procs["gaussian"]})

@@ -114,7 +114,8 @@ def parse_overrides(fig: str, pairs) -> dict:
 def reproduce(fig: str, preset: str = "quick", out="runs", *, verbose: bool = True, max_chunks=None,
               merge: bool = False, **overrides) -> dict:
     """Run ``fig`` (skipping finished work, resuming cut-short groups), then write its figure and table.
-    ``merge``: the DDPG action-noise groups share one program (``compare.run``; off by default).
+    ``merge``: the DDPG action-noise groups share one program, and the DDPG + LEP groups another
+    (``compare.run``; off by default).
     Returns a summary dict (``finished``, ``run_dir``, the figure's statistics)."""
     cfg = config(fig, preset, **overrides)
     d = run_dir(fig, out)

@@ -3,8 +3,9 @@
 One ``CompareConfig`` is one experiment (a task, its instances and seeds, the method grids). Every
 method family is one *group* of lanes, values x instances x seeds (lane ``(v, i, s)`` at
 ``(v * I + i) * S + s``), trained as one jitted program. With ``run(merge=True)`` the DDPG
-action-noise groups (Gaussian, OU, pink) share one program through ``exploration.make_switch`` (on a
-GPU a step of 3L lanes costs about what one of L does). Each lane then runs the same computation as
+action-noise groups (Gaussian, OU, pink) share one program through ``exploration.make_switch``, and
+so do the DDPG + LEP groups of the h grid (each lane carries every h's LEP and samples its own); on a
+GPU a step of 3L lanes costs about what one of L does. Each lane then runs the same computation as
 alone, but XLA picks kernels by shape, so float rounding differs with the lane count (1e-7 after 400
 steps, tested) and long runs drift apart chaotically (fig3 quick: Gaussian final return 0.046 merged
 vs 0.042 alone): the default, ``merge=False``, keeps the stored numbers reproducible bit for bit.
@@ -231,33 +232,51 @@ def instances(config: CompareConfig):
 
 
 ACTION_NOISE_GROUPS = ("ddpg_gaussian", "ddpg_ou", "ddpg_pink")
-"""DDPG groups whose lanes can share one program through ``exploration.make_switch``."""
+"""DDPG groups whose lanes can share one program through ``exploration.make_switch``; so can the
+DDPG + LEP groups (``lep_h<h>``) among themselves."""
+
+
+def _is_lep(group: str) -> bool:
+    return group.startswith("lep")
 
 
 def families(config: CompareConfig, groups, merge: bool = False) -> list:
     """``groups`` (run order) as the programs that train them: tuples of group names. With ``merge``
-    the DDPG action-noise groups among them form one program (``ACTION_NOISE_GROUPS``), else one each."""
-    noise = [g for g in groups if g in ACTION_NOISE_GROUPS]
-    out, placed = [], False
+    the DDPG action-noise groups among them form one program (``ACTION_NOISE_GROUPS``), and the DDPG +
+    LEP groups another, else one each."""
+    kinds = {"noise": [g for g in groups if g in ACTION_NOISE_GROUPS], "lep": [g for g in groups if _is_lep(g)]}
+    out, placed = [], set()
     for g in groups:
-        if merge and g in noise and len(noise) > 1:
-            if not placed:
-                out.append(tuple(noise))
-                placed = True
+        kind = "noise" if g in ACTION_NOISE_GROUPS else "lep" if _is_lep(g) else None
+        if merge and kind and len(kinds[kind]) > 1:
+            if kind not in placed:
+                out.append(tuple(kinds[kind]))
+                placed.add(kind)
         else:
             out.append((g,))
     return out
 
 
-def _family_setup(config: CompareConfig, family: tuple):
-    """The setup of several action-noise groups as one DDPG program: a switch process, and the lanes of
-    every group (each with the keys, instance and hyperparameters it has when run alone), in order."""
+def _family_setup(config: CompareConfig, family: tuple, models: dict = None):
+    """The setup of several groups as one DDPG program: a switch process over their processes, and the
+    lanes of every group (each with the keys, instance and hyperparameters it has when run alone), in
+    order. Action-noise groups (``models`` None), or DDPG + LEP groups (``models``: {group: LEPModel};
+    every lane carries each branch's model, and runs its own)."""
     env = envs.make(config.task)
-    base = config.agent_config(family[0])
-    procs = {g[5:]: ddpg.make_train(config.agent_config(g), env).noise for g in family}
-    acfg = dataclasses.replace(base, exploration=exploration.make_switch(procs))
+    if models is None:
+        base = config.agent_config(family[0])
+        procs = {g[5:]: ddpg.make_train(config.agent_config(g), env).noise for g in family}
+        defaults, branch = None, {g: g[5:] for g in family}
+        lane_kw = lambda g, v: {"sigma": v}  # noqa: E731
+    else:
+        base = config.agent_config(family[0], lep_config=models[family[0]].config)
+        procs = {g: make_lep_noise(models[g].config) for g in family}
+        defaults, branch = {g: {"model": models[g].params} for g in family}, {g: g for g in family}
+        lane_kw = lambda g, v: {"scale": v}  # noqa: E731
+    acfg = dataclasses.replace(base, exploration=exploration.make_switch(procs, defaults))
     keys, inst, hps, lanes = zip(*(
-        _lane_args(config, g, [ddpg.make_hparams(acfg, noise={"branch": g[5:], "sigma": v}) for v in config.values(g)])
+        _lane_args(config, g, [ddpg.make_hparams(acfg, noise={"branch": branch[g], **lane_kw(g, v)})
+                               for v in config.values(g)])
         for g in family))
     cat = lambda *xs: jnp.concatenate(xs)  # noqa: E731
     trainer = ddpg.make_train(acfg, env)
@@ -333,13 +352,18 @@ class _Prepared:
 
 
 def _prepare(config: CompareConfig, group, model=None) -> _Prepared:
-    """``group``: a group name, or a tuple of them (a family: several action-noise groups, one program)."""
+    """``group``: a group name, or a tuple of them (a family: several action-noise groups, or several
+    DDPG + LEP groups, one program). ``model``: the LEPModel of a DDPG + LEP group; for a family of
+    them {group: LEPModel}."""
     family = (group,) if isinstance(group, str) else tuple(group)
     if len(family) > 1:
-        if model is not None or any(g not in ACTION_NOISE_GROUPS for g in family):
+        noise = model is None and all(g in ACTION_NOISE_GROUPS for g in family)
+        lep = all(_is_lep(g) for g in family) and isinstance(model, dict) and set(family) <= set(model)
+        if not (noise or lep):
             raise ValueError(
-                f"compare: only DDPG action-noise groups {ACTION_NOISE_GROUPS} share a program, got {family}")
-        agent, acfg, env, trainer, keys, inst, hp, lanes = _family_setup(config, family)
+                f"compare: only DDPG action-noise groups {ACTION_NOISE_GROUPS}, or DDPG + LEP groups with a "
+                f"model each, share a program, got {family}")
+        agent, acfg, env, trainer, keys, inst, hp, lanes = _family_setup(config, family, model if lep else None)
     else:
         agent, acfg, env, trainer, keys, inst, hp, lanes = _group_setup(config, family[0], model)
         lanes = [lanes]
@@ -512,9 +536,10 @@ def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_ch
 def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge: bool = False,
         pipeline_dir=None) -> dict:
     """Every group of ``config`` into ``run_dir`` (resumable; a run_dir holds one config: another one
-    raises). ``merge``: the unfinished DDPG action-noise groups train as one program (``families``;
-    the same computation per lane, rounding aside: see the module docstring). ``pipeline_dir``: where
-    the continuous-learning pipeline runs (``lep_model``; figures that share it train it once). Returns
+    raises). ``merge``: the unfinished DDPG action-noise groups train as one program, and the DDPG +
+    LEP groups as another (``families``; the same computation per lane, rounding aside: see the
+    module docstring). ``pipeline_dir``: where the continuous-learning pipeline runs (``lep_model``;
+    figures that share it train it once). Returns
     {"finished": bool, "groups": {name: finished}}."""
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
@@ -536,15 +561,15 @@ def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge:
             models[group], leps[group] = lep_model(config, run_dir, int(group[5:]), verbose, pipeline_dir)
     if not cfg_path.exists():
         _write_config(config, cfg_path, leps, progs)
-    lep_groups = {f: _prepare(config, f[0], models[f[0]]) for f in progs if f[0].startswith("lep")}
+    lep_groups = {f: _prepare(config, f, {g: models[g] for g in f} if len(f) > 1 else models[f[0]])
+                  for f in progs if _is_lep(f[0])}
     _precompile(config, list(lep_groups.values()))
     prepared.update(lep_groups)
     for group in config.groups():
         if group not in todo:
             status[group] = True
     for fam in progs:
-        ok = run_group(config, run_dir, fam, model=models.get(fam[0]), max_chunks=max_chunks,
-                       verbose=verbose, prepared=prepared.get(fam))
+        ok = run_group(config, run_dir, fam, max_chunks=max_chunks, verbose=verbose, prepared=prepared[fam])
         status.update({g: ok for g in fam})
         if max_chunks is not None and not ok:
             break
