@@ -59,8 +59,8 @@ H_GRID = (10, 25, 50, 100)  # SPEC section 6: LEP window lengths (suggested)
 PAPER_INSTANCES = {"fig3": 6, "fig4": 6, "fig5": 18, "fig6": 50, "fig7": 50}  # paper Figs. 3-7
 PAPER_SEEDS = 3  # SPEC section 6: at least 3 seeds per instance (the paper never says)
 PAPER_MAX_LANES = 300
-"""Most lanes per program in the ``paper`` preset (ours). A DDPG lane's state is about 170 MiB (its
-1e6-transition replay ring), so 300 lanes hold about 50 GiB: they fit one 80 GB H100. On an H100,
+"""Most lanes per program in the ``paper`` preset (ours). A DDPG lane's state is about 162 MiB (its
+1e6-transition replay ring, 170 B each), so 300 lanes hold about 48 GiB: they fit one 80 GB H100. On an H100,
 300 lanes x 8 envs stepped at 710 k env-steps/s (BENCHMARKS.md). Fig. 6's 750-lane noise groups run
 as 3 blocks of 250."""
 MEMORY_FRACTION = 0.9
