@@ -61,6 +61,7 @@ from lepjax.agents import ddpg, ppo  # noqa: E402
 from lepjax.evaluation import evaluate  # noqa: E402
 from lepjax._config import CACHE_EVENTS  # noqa: E402
 from lepjax.io import atomic_write_text, run_metadata  # noqa: E402
+from lepjax.pytree import tree_bytes  # noqa: E402
 
 CPU_LANES = [1, 2, 4, 8]
 GPU_LANES = [1, 8, 32, 128, 300]
@@ -72,10 +73,6 @@ _EVENTS = CACHE_EVENTS  # persistent-cache hits / misses, counted by lepjax._con
 
 def _broadcast(tree, n):
     return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x)), tree)
-
-
-def _tree_bytes(tree):
-    return int(sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(tree)))
 
 
 def _mem():
@@ -136,7 +133,7 @@ class Case:
 
     def lower(self):
         shape = jax.eval_shape(self.init_j, self.keys, self.env_params, self.hps)
-        self.state_bytes = _tree_bytes(shape)
+        self.state_bytes = tree_bytes(shape)
         self.lowered = {
             "init": self.init_j.lower(self.keys, self.env_params, self.hps),
             "chunk": self.chunk_j.lower(shape),

@@ -52,7 +52,7 @@ from lepjax import envs, exploration  # noqa: E402
 from lepjax.agents import ddpg  # noqa: E402
 from lepjax.exploration import NoiseProcess, gaussian, ou  # noqa: E402
 from lepjax.io import atomic_write_bytes, atomic_write_text, run_metadata  # noqa: E402
-from lepjax.pytree import pytree_dataclass  # noqa: E402
+from lepjax.pytree import pytree_dataclass, tree_bytes  # noqa: E402
 
 N_CONSECUTIVE = 3  # SPEC section 7: a run reaches the threshold once it stays above it for 3 evaluations
 
@@ -288,7 +288,7 @@ def main(argv=None):
     init_c = init_j.lower(keys, env_params, hps).compile()
     chunk_c = chunk_j.lower(shape).compile()
     compile_s = time.time() - t0
-    state_bytes = int(sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(shape)))
+    state_bytes = tree_bytes(shape)
     print(f"[ddpg_reach] compiled in {compile_s:.1f} s; state {state_bytes / 2**30:.2f} GiB", flush=True)
     if args.wait_for:
         tw = time.time()

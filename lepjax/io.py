@@ -1,4 +1,5 @@
 """Run records: atomic writes and the metadata every saved run carries (config, versions, git commit)."""
+import contextlib
 import datetime
 import json
 import os
@@ -8,14 +9,17 @@ import tempfile
 from pathlib import Path
 
 
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, rename)."""
+@contextlib.contextmanager
+def atomic_writer(path):
+    """``with atomic_writer(path) as f: ...``: a binary file that becomes ``path`` atomically when the
+    block ends (temp file in the same folder, fsync, rename); on an error it is removed, ``path``
+    untouched. Lets large files (checkpoints) stream to disk instead of through one bytes object."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            f.write(data)
+            yield f
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -23,6 +27,12 @@ def atomic_write_bytes(path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (``atomic_writer``)."""
+    with atomic_writer(path) as f:
+        f.write(data)
 
 
 def atomic_write_text(path, text: str) -> None:

@@ -1,5 +1,6 @@
 """A frozen dataclass that is a JAX pytree (all fields are children unless marked static)."""
 import dataclasses
+import math
 
 import jax
 
@@ -16,3 +17,9 @@ def pytree_dataclass(cls=None, *, static=()):
         return c
 
     return wrap if cls is None else wrap(cls)
+
+
+def tree_bytes(tree) -> int:
+    """Bytes of all leaves of ``tree`` (arrays or ``jax.ShapeDtypeStruct``s, e.g. from ``jax.eval_shape``;
+    a typed PRNG key counts its key data)."""
+    return int(sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(tree)))

@@ -2,7 +2,6 @@
 evaluation grid, one protocol-level environment step, and TrainState checkpoints (``save_state`` /
 ``load_state``, atomic ``.npz`` files).
 """
-import io
 import re
 import math
 import numbers
@@ -13,7 +12,7 @@ import numpy as np
 
 from lepjax.validation import concrete, positive_int  # noqa: F401  (positive_int re-exported)
 from lepjax.envs.wrappers import AutoReset
-from lepjax.io import atomic_write_bytes
+from lepjax.io import atomic_writer
 
 ENV_ATTRS = ("observation_size", "action_size", "episode_length")
 ENV_METHODS = ("reset", "step")
@@ -145,10 +144,11 @@ def treedef_string(treedef) -> str:
 
 
 def save_state(path, state) -> None:
-    """Write a TrainState (any pytree of arrays) to ``path`` (.npz) atomically; restore with ``load_state``."""
-    buf = io.BytesIO()
-    np.savez(buf, **state_to_arrays(state))
-    atomic_write_bytes(path, buf.getvalue())
+    """Write a TrainState (any pytree of arrays) to ``path`` (.npz) atomically; restore with ``load_state``.
+    Streamed to the file: the host holds the state once, not also as an in-memory archive (a 300-lane
+    DDPG state with 1e6-transition rings is about 48 GiB)."""
+    with atomic_writer(path) as f:
+        np.savez(f, **state_to_arrays(state))
 
 
 def load_state(path, like):

@@ -49,6 +49,7 @@ from lepjax.exploration import stack_params
 from lepjax.io import atomic_write_bytes, atomic_write_text, run_metadata
 from lepjax.lep import pipeline as lep_pipeline
 from lepjax.lep import LEPConfig, load, load_lep, make_lep_noise, save_lep, summarize, train_lep
+from lepjax.pytree import tree_bytes
 
 FORMAT = "lepjax.experiments.compare/1"
 FIG_TASK = {"fig3": ("reach", "lep1"), "fig4": ("force", "lep1"), "fig5": ("circle", "lep1"),
@@ -120,7 +121,7 @@ class CompareConfig:
         object.__setattr__(self, "pipeline_overrides", tuple((str(k), v) for k, v in pairs))
         self.pipeline_config()  # validates the preset name and the overrides
         for g in self.groups():  # the agents check grid divisibility (eval_every vs 100 / ppo_n_steps)
-            self.agent_config(g, lep_config=LEPConfig(17, 7, h=self.lep_h[0]) if g.startswith("lep") else None)
+            self.agent_config(g, lep_config=LEPConfig(17, 7, h=self.lep_h[0]) if _is_lep(g) else None)
         if (self.total_steps // self.eval_every) % self.chunk_evals:
             raise ValueError(f"compare: chunk_evals {self.chunk_evals} must divide the "
                              f"{self.total_steps // self.eval_every} curve points")
@@ -147,14 +148,14 @@ class CompareConfig:
         """The grid values of a group (sigma for DDPG noises, the LEP scale 1.0, PPO: (0.0,))."""
         if group.startswith("ddpg_"):
             return getattr(self, group[5:])
-        return (1.0,) if group.startswith("lep") else (0.0,)
+        return (1.0,) if _is_lep(group) else (0.0,)
 
     def agent_config(self, group: str, lep_config=None):
         common_kw = dict(total_steps=self.total_steps, eval_every=self.eval_every, eval_episodes=self.eval_episodes)
         if group == "ppo":
             return ppo.make_config("baselines", n_steps=self.ppo_n_steps, num_envs=self.ppo_num_envs,
                                    n_minibatches=self.ppo_minibatches, n_epochs=self.ppo_epochs, **common_kw)
-        noise = make_lep_noise(lep_config) if group.startswith("lep") else group[5:]
+        noise = make_lep_noise(lep_config) if _is_lep(group) else group[5:]
         return ddpg.make_config("baselines", exploration=noise, train_steps=self.ddpg_train_steps,
                                 num_envs=self.ddpg_num_envs,
                                 replay_capacity=max(min(self.ddpg_replay, self.total_steps), 64), **common_kw)
@@ -343,12 +344,11 @@ class _Prepared:
 
     def block_args(self, k: int) -> tuple:
         """(keys, instances, hparams) of block ``k``, padded to the block size with copies of its first lane."""
-        a, b = self.blocks[k]
         if len(self.blocks) == 1:
             return self.args
-        extra = (self.blocks[0][1] - self.blocks[0][0]) - (b - a)
-        pad = lambda x: jnp.concatenate([x[a:b]] + [jnp.repeat(x[a:a + 1], extra, axis=0)] * (extra > 0))  # noqa: E731
-        return jax.tree.map(pad, self.args)
+        a, b = self.blocks[k]
+        idx = np.concatenate([np.arange(a, b), np.full((self.blocks[0][1] - self.blocks[0][0]) - (b - a), a)])
+        return jax.tree.map(lambda x: x[idx], self.args)
 
 
 def _prepare(config: CompareConfig, group, model=None) -> _Prepared:
@@ -422,7 +422,7 @@ def _device_memory_limit():
 def check_memory(name: str, p: _Prepared, state_shape) -> int:
     """The bytes per device of one block's train state; ValueError naming the program, its lanes and the
     ``max_lanes`` that would fit, if that exceeds ``MEMORY_FRACTION`` of a device's memory limit."""
-    total = sum(int(np.prod(x.shape)) * x.dtype.itemsize for x in jax.tree.leaves(state_shape))  # key<fry>: 8
+    total = tree_bytes(state_shape)
     per_device = -(-total // p.init.n_devices)
     limit = _device_memory_limit()
     if limit is not None and per_device > MEMORY_FRACTION * limit:
@@ -466,7 +466,7 @@ def _run_block(config, run_dir, p, k, tag, budget, verbose):
 
 def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_chunks=None, verbose=True,
               prepared: _Prepared = None):
-    """Train one group, or a family of action-noise groups as one program (a tuple of names), resuming
+    """Train one group, or a family of groups as one program (a tuple of names, ``families``), resuming
     from its checkpoint; write ``groups/<group>.npz`` for each. ``max_chunks``: stop after that many
     chunks in this call (as an interruption would), leaving the checkpoint. ``prepared``: its setup
     from ``_prepare`` (possibly compiling in the background). With several lane blocks (``max_lanes``)
@@ -504,9 +504,9 @@ def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_ch
             return False
         a, b = p.blocks[k]
         curve = np.asarray(state.curve, np.float64)[: b - a] / p.env.episode_length
-        par = jax.tree.map(lambda x: x[: b - a], p.agent.params_of(state))
+        par = p.agent.params_of(state)  # padded to the block size, like a loaded block's
         if len(tags) > 1:  # keep the block's results, then drop its checkpoint
-            common.save_state(params_path, p.agent.params_of(state))
+            common.save_state(params_path, par)
             buf = io.BytesIO()
             np.savez(buf, curve=curve)
             atomic_write_bytes(done_path, buf.getvalue())
@@ -554,10 +554,10 @@ def run(config: CompareConfig, run_dir, *, max_chunks=None, verbose=True, merge:
     todo = [g for g in config.groups() if not (run_dir / "groups" / f"{g}.npz").exists()]
     progs = families(config, todo, merge)
     # programs without an LEP compile while the pipeline (and the LEPs) are trained; then the LEP groups
-    prepared = {f: _prepare(config, f) for f in progs if not f[0].startswith("lep")}
+    prepared = {f: _prepare(config, f) for f in progs if not _is_lep(f[0])}
     _precompile(config, list(prepared.values()))
     for group in config.groups():
-        if group.startswith("lep"):
+        if _is_lep(group):
             models[group], leps[group] = lep_model(config, run_dir, int(group[5:]), verbose, pipeline_dir)
     if not cfg_path.exists():
         _write_config(config, cfg_path, leps, progs)
