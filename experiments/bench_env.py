@@ -29,7 +29,6 @@ fresh compilation caches: the flag explicitly =true against lepjax's default (=f
 The GPU command (compiles in threads, largest batches first, time budgets) is in BENCHMARKS.md.
 """
 import argparse
-import copy
 import datetime
 import json
 import os
@@ -54,13 +53,14 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from mujoco import mjx  # noqa: E402
 from mujoco import rollout as mj_rollout  # noqa: E402
 
-from lepjax.envs import arm as A  # noqa: E402
 from lepjax.envs import kuka_constants as C  # noqa: E402
 from lepjax._config import CACHE_EVENTS  # noqa: E402
 from lepjax.envs import make  # noqa: E402
+from lepjax.experiments.bench import (  # noqa: E402
+    bare_program, baseline_models, contact_qpos, env_program, init_states,
+)
 
 DEFAULT_BATCHES = [1, 4, 16, 64, 256, 1024]
 FULL_BATCHES = [1, 4, 16, 64, 256, 1024, 4096, 16384, 65536]
@@ -90,102 +90,7 @@ def _calibrate(call, chunk, args):
     return int(np.clip(round(args.target_s / per_chunk), lo, hi)), per_chunk
 
 
-# -- the programs --------------------------------------------------------------------------------------
-def env_program(env, batch, chunk):
-    """jit(states, params, key, n_chunks) -> (states, reward sum, contact count)."""
-    step = jax.vmap(env.step, in_axes=(None, 0, 0, 0))
-
-    def run(states, params, key, n_chunks):
-        def ctrl(carry, k):
-            s, rsum, csum = carry
-            a = jax.random.uniform(k, (batch, env.action_size), minval=-1.0, maxval=1.0)
-            _, s, r, _, info = step(None, s, a, params)
-            contact = jnp.sum(jnp.any(info["force"] != 0.0, axis=-1))
-            return (s, rsum + jnp.sum(r), csum + contact), None
-
-        def outer(i, carry):
-            keys = jax.random.split(jax.random.fold_in(key, i), chunk)
-            carry, _ = jax.lax.scan(ctrl, carry, keys)
-            return carry
-
-        init = (states, jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32))
-        return jax.lax.fori_loop(0, n_chunks, outer, init)
-
-    return jax.jit(run)
-
-
-_MODELS = {}
-
-
-def baseline_models(env, gravity):
-    """(mj_model, mjx_model) for the bare-MJX and C lines. gravity="model": the env's model (its
-    gravcomp holds the arm as in the env). gravity="zero": that model with gravity switched off."""
-    if gravity == "model":
-        return env.mj_model, env.mjx_model
-    if gravity != "zero":
-        raise ValueError(f"unknown baseline gravity {gravity!r}; expected 'model' or 'zero'")
-    if env.task not in _MODELS:
-        m = copy.deepcopy(env.mj_model)
-        m.opt.gravity[:] = 0.0
-        _MODELS[env.task] = (m, mjx.put_model(m))
-    return _MODELS[env.task]
-
-
-def bare_program(env, batch, chunk, gravity="model"):
-    """jit(data, key, n_chunks) -> data: 5 * chunk ``mjx.step`` per chunk, ctrl = random torques."""
-    m = baseline_models(env, gravity)[1]
-    scale = jnp.asarray(C.ACTION_TORQUE_SCALE, jnp.float32)
-    step = jax.vmap(lambda d, u: mjx.step(m, d.replace(ctrl=u)))
-
-    def run(d, key, n_chunks):
-        def phys(d, k):
-            u = scale * jax.random.uniform(k, (batch, env.action_size), minval=-1.0, maxval=1.0)
-            return step(d, u), None
-
-        def outer(i, d):
-            keys = jax.random.split(jax.random.fold_in(key, i), chunk * SUB)
-            d, _ = jax.lax.scan(phys, d, keys)
-            return d
-
-        return jax.lax.fori_loop(0, n_chunks, outer, d)
-
-    return jax.jit(run)
-
-
-def contact_qpos(env):
-    """A joint configuration with the tip resting on the table, found with plain MuJoCo: gravity
-    compensation (the model's own gravcomp, if it has it) plus a 10 N Jacobian-transpose push down
-    from the home pose for 2 s."""
-    m = env.mj_model
-    d = mujoco.MjData(m)
-    d.qpos[:] = C.HOME_QPOS
-    mujoco.mj_forward(m, d)
-    site = m.site("ee").id
-    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    for _ in range(1000):
-        mujoco.mj_jacSite(m, d, jp, jr, site)
-        f = np.array([0.0, 0.0, -10.0]) - 20.0 * (jp @ d.qvel)
-        d.ctrl[:] = d.qfrc_bias - d.qfrc_gravcomp + jp.T @ f - 2.0 * d.qvel
-        mujoco.mj_step(m, d)
-    if d.ncon < 1:
-        raise RuntimeError("could not find a contact configuration")
-    return d.qpos.copy()
-
-
-def init_states(env, batch, start, seed=0):
-    """Batched (states, params) on the host: reset() from home (+ noise), or the tip on the table."""
-    keys = jax.random.split(jax.random.PRNGKey(seed), batch)
-    q = jnp.asarray(contact_qpos(env), jnp.float32) if start == "contact" else None
-
-    def one(key):
-        params = env.sample_params(key)
-        _, s = env.reset(key, params)
-        if q is not None:
-            d = mjx.forward(env.mjx_model, s.data.replace(qpos=q))
-            s = env._measure(d, s.t, A.ee_position(env.arm, d))
-        return s, params
-
-    return jax.device_get(jax.jit(jax.vmap(one))(keys))
+# -- the programs: lepjax.experiments.bench (env_program, bare_program, baseline_models, init_states) --
 
 
 def _take(tree, batch):

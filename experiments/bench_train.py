@@ -36,11 +36,8 @@ and the process' peak so far (``jax.devices()[0].memory_stats()``, GPU only), an
     python experiments/bench_train.py --gpu --out $OUT/bench_train_gpu.json   # L = 1 8 32 128 300
 """
 import argparse
-import functools
 import json
-import math
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -53,174 +50,27 @@ if str(REPO) not in sys.path:  # the device copy of the repo has lepjax uninstal
 import lepjax  # noqa: E402,F401  (sets XLA_FLAGS and float32 matmul precision before jax is used)
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
 
 from lepjax import envs  # noqa: E402
-from lepjax.agents import ddpg, ppo  # noqa: E402
-from lepjax.evaluation import evaluate  # noqa: E402
 from lepjax._config import CACHE_EVENTS  # noqa: E402
+from lepjax.experiments.bench import TrainCase, train_table  # noqa: E402
 from lepjax.io import atomic_write_text, run_metadata  # noqa: E402
-from lepjax.pytree import tree_bytes  # noqa: E402
 
 CPU_LANES = [1, 2, 4, 8]
 GPU_LANES = [1, 8, 32, 128, 300]
-TARGET_LANES, TARGET_STEPS, TARGET_S = 300, 1_000_000, 15 * 60
-DEFAULT_GRID = 51_200  # ddpg/ppo default eval_every
 
 _EVENTS = CACHE_EVENTS  # persistent-cache hits / misses, counted by lepjax._config
 
 
-def _broadcast(tree, n):
-    return jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x)), tree)
-
-
-def _mem():
-    try:
-        st = jax.devices()[0].memory_stats()
-    except Exception:
-        st = None
-    if not st:
-        return None, None
-    return st.get("bytes_in_use"), st.get("peak_bytes_in_use")
-
-
-class Case:
-    """One (agent, noise, L, E) measurement: its programs and, after ``run``, its row."""
-
-    def __init__(self, agent, noise, lanes, n_envs, env, args):
-        self.agent, self.noise, self.lanes, self.env = agent, noise, lanes, env
-        if agent == "ddpg":
-            k = args.ddpg_cycles
-            self.chunk_steps = k * 100 * n_envs
-            cfg = ddpg.make_config("baselines", exploration=noise, replay_capacity=args.replay,
-                                   num_envs=n_envs, train_steps=_train_steps(args, n_envs),
-                                   total_steps=self.chunk_steps, eval_every=self.chunk_steps,
-                                   eval_episodes=args.eval_episodes)
-            hp = ddpg.make_hparams(cfg, noise={"sigma": args.ddpg_sigma} if noise in ("gaussian", "ou") else None)
-            self.params_of = ddpg.params_of
-            mod = ddpg
-        else:
-            k = args.ppo_cycles
-            self.chunk_steps = k * 2048
-            cfg = ppo.make_config("baselines", total_steps=self.chunk_steps, eval_every=self.chunk_steps,
-                                  eval_episodes=args.eval_episodes)
-            hp = ppo.make_hparams(cfg)
-            self.params_of = ppo.params_of
-            mod = ppo
-        self.config, self.n_cycles = cfg, k
-        tr = mod.make_train(cfg, env)
-        self.trainer = tr
-        self.keys = jax.random.split(jax.random.key(args.seed), lanes)
-        self.eval_keys = jax.random.split(jax.random.key(args.seed + 1), lanes)
-        self.env_params = jax.vmap(env.sample_params)(jax.random.split(jax.random.key(args.seed + 2), lanes))
-        self.hps = _broadcast(hp, lanes)
-        self.init_j = jax.jit(jax.vmap(tr.init))
-        self.chunk_j = jax.jit(jax.vmap(functools.partial(tr.train_chunk, n_cycles=k)), donate_argnums=0)
-        E = cfg.eval_episodes
-        params_of = self.params_of
-
-        def eval_one(s, key):
-            p = params_of(s)
-            return evaluate(env, lambda o: tr.act(p, o), key, s.env_params, E)
-
-        self.eval_j = jax.jit(jax.vmap(eval_one))
-        self.name = f"{agent}" + (f":{noise}" if agent == "ddpg" else "") + f" L={lanes}" + (
-            f" E={cfg.num_envs}" if agent == "ddpg" and cfg.num_envs > 1 else "")
-        self.compiled = {}
-        self.compile_s = {}
-        self.cache_hit = {}
-
-    def lower(self):
-        shape = jax.eval_shape(self.init_j, self.keys, self.env_params, self.hps)
-        self.state_bytes = tree_bytes(shape)
-        self.lowered = {
-            "init": self.init_j.lower(self.keys, self.env_params, self.hps),
-            "chunk": self.chunk_j.lower(shape),
-            "eval": self.eval_j.lower(shape, self.eval_keys),
-        }
-
-    def compile_one(self, what):
-        t0 = time.perf_counter()
-        self.compiled[what] = self.lowered[what].compile()
-        self.compile_s[what] = time.perf_counter() - t0
-        return self.name, what, self.compile_s[what]
-
-    def run(self, repeats):
-        init, chunk, ev = self.compiled["init"], self.compiled["chunk"], self.compiled["eval"]
-        s = jax.block_until_ready(init(self.keys, self.env_params, self.hps))
-        mem_after_init, _ = _mem()
-        t0 = time.perf_counter()
-        s, m = chunk(s)
-        jax.block_until_ready(s)
-        t_first = time.perf_counter() - t0
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            s, m = chunk(s)
-            jax.block_until_ready(s)
-            times.append(time.perf_counter() - t0)
-        etimes = []
-        for _ in range(max(1, repeats)):
-            t0 = time.perf_counter()
-            jax.block_until_ready(ev(s, self.eval_keys))
-            etimes.append(time.perf_counter() - t0)
-        in_use, peak = _mem()
-        finite = bool(np.all(np.isfinite(np.asarray(m["critic_loss" if self.agent == "ddpg" else "vf_loss"]))))
-        del s, m
-        t_chunk, t_eval = statistics.median(times), statistics.median(etimes)
-        # the subtraction is only meaningful when the evaluation is a small part of the chunk (timing
-        # noise); otherwise the train rate falls back to the incl.-eval rate (an underestimate)
-        unreliable = t_chunk - t_eval < 0.25 * t_chunk
-        t_train = t_chunk if unreliable else t_chunk - t_eval
-        L, n = self.lanes, self.chunk_steps
-        lane_1m = TARGET_STEPS * t_train / n + (TARGET_STEPS / DEFAULT_GRID) * t_eval * (10 / self.config.eval_episodes)
-        batches = math.ceil(TARGET_LANES / L)
-        return {
-            "agent": self.agent, "noise": self.noise if self.agent == "ddpg" else None, "lanes": L,
-            "chunk_steps_per_lane": n, "n_cycles": self.n_cycles,
-            "num_envs": self.config.num_envs,
-            "grad_steps_per_lane": (self.n_cycles * self.config.train_steps if self.agent == "ddpg"
-                                    else self.n_cycles * self.config.n_epochs * self.config.n_minibatches),
-            "eval_episodes": self.config.eval_episodes,
-            "t_first_chunk_s": t_first, "t_chunk_s": t_chunk, "t_chunk_all_s": times, "t_eval_s": t_eval,
-            "train_steps_per_s": L * n / t_train, "train_steps_per_s_per_lane": n / t_train,
-            "incl_eval_steps_per_s": L * n / t_chunk, "eval_subtraction_unreliable": bool(unreliable),
-            "compile_s": dict(self.compile_s), "compile_cache_hits": dict(self.cache_hit),
-            "state_bytes": self.state_bytes, "mem_after_init_bytes": mem_after_init,
-            "mem_in_use_bytes": in_use, "peak_mem_bytes_so_far": peak,
-            "lane_1M_steps_s": lane_1m,
-            "extrap_300x1M_s": batches * lane_1m, "extrap_batches": batches,
-            "meets_15min": bool(batches * lane_1m < TARGET_S) if self.agent == "ddpg" else None,
-            "losses_finite": finite,
-        }
-
-
-def _fmt_rate(x):
-    return f"{x / 1e3:,.1f} k" if x >= 1e3 else f"{x:,.0f}"
+def Case(agent, noise, lanes, n_envs, env, args):
+    """The (agent, noise, L, E) case of ``args`` (``lepjax.experiments.bench.TrainCase``)."""
+    return TrainCase(agent, noise, lanes, env, num_envs=n_envs, train_steps=_train_steps(args, n_envs),
+                     sigma=args.ddpg_sigma, ddpg_cycles=args.ddpg_cycles, ppo_cycles=args.ppo_cycles,
+                     replay=args.replay, eval_episodes=args.eval_episodes, seed=args.seed)
 
 
 def markdown(rows, device):
-    lines = [f"Device: {device}", "",
-             "| agent | lanes | env-steps/s (train) | per lane | incl. eval | chunk s | eval s | compile s (chunk) | "
-             "state MiB | peak GiB | 1M-step lane | 300 x 1M (extrap.) |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for r in rows:
-        name = r["agent"] + (f" ({r['noise']})" if r["noise"] else "")
-        if r.get("num_envs", 1) > 1:
-            name += f", {r['num_envs']} envs/lane, {r['grad_steps_per_lane'] // r['n_cycles']} grad/cycle"
-        peak = f"{r['peak_mem_bytes_so_far'] / 2**30:.2f}" if r["peak_mem_bytes_so_far"] else "-"
-        hit = " (cache)" if r["compile_cache_hits"].get("chunk") else ""
-        star = "*" if r.get("eval_subtraction_unreliable") else ""
-        lines.append(
-            f"| {name} | {r['lanes']} | {_fmt_rate(r['train_steps_per_s'])}{star} | {_fmt_rate(r['train_steps_per_s_per_lane'])} "
-            f"| {_fmt_rate(r['incl_eval_steps_per_s'])} | {r['t_chunk_s']:.2f} | {r['t_eval_s']:.3f} "
-            f"| {r['compile_s'].get('chunk', float('nan')):.0f}{hit} | {r['state_bytes'] / 2**20:,.1f} | {peak} "
-            f"| {r['lane_1M_steps_s'] / 60:.1f} min | {r['extrap_300x1M_s'] / 60:.1f} min ({r['extrap_batches']}x) |")
-    if any(r.get("eval_subtraction_unreliable") for r in rows):
-        lines.append("")
-        lines.append("\\* evaluation >= 75 % of the timed chunk: train rate = incl.-eval rate (lower bound)")
-    return "\n".join(lines)
+    return train_table(rows, device)
 
 
 def _train_steps(args, n_envs):
@@ -248,12 +98,8 @@ def _specs(args, lanes, ppo_lanes, pn_lanes):
 
 
 def _compile_case(c):
-    c.lower()
     before = _EVENTS["hits"]
-    for w in ("chunk", "init", "eval"):
-        b = _EVENTS["hits"]
-        c.compile_one(w)
-        c.cache_hit[w] = _EVENTS["hits"] > b
+    c.compile_all()
     return _EVENTS["hits"] > before
 
 

@@ -8,7 +8,9 @@
                                   train lanes (seeds x instances) of one agent; curves + final params
     lepjax fit-lep [--preset P] [--until lep1|lep2] [--out DIR]
                                   the continuous-learning pipeline (PPO -> LEP1 -> DDPG+LEP1 -> LEP2)
-    lepjax bench [--task T] [--lanes L ...]   env steps/s, DDPG train steps/s, compile s, peak memory
+    lepjax bench [env train runs] [--task T] [--lanes L ...] [--agents ddpg ppo lep] [--runs DIR] [--json F]
+                                              env steps/s vs bare MJX, training steps/s per algorithm,
+                                              compile s, peak memory; wall time of each stored experiment
     lepjax demo [--instances N] [--out DIR]   scripted controllers solving every KUKA task (+ partial
                                               versions), scores against the frozen thresholds, a figure
 """
@@ -181,49 +183,42 @@ def _fit_lep(args):
 
 def _bench(args):
     import jax
-    import numpy as np
 
-    from lepjax import envs, sharding
-    from lepjax.agents import ddpg
+    from lepjax import sharding
+    from lepjax.experiments import bench
+    from lepjax.io import atomic_write_text, run_metadata
 
-    env = envs.make(args.task)
-    print(sharding.device_summary())
-    for lanes in args.lanes:
-        inst = jax.vmap(env.sample_params)(jax.random.split(jax.random.key(0), lanes))
-        keys = jax.random.split(jax.random.key(1), lanes)
-
-        def roll(k, p):
-            obs, s = env.reset(k, p)
-
-            def f(s, _):
-                _, s, r, _, _ = env.step(k, s, jax.numpy.zeros(env.action_size), p)
-                return s, r
-            return jax.lax.scan(f, s, None, length=args.steps)[1].sum()
-        t0 = time.perf_counter()
-        prog = jax.jit(jax.vmap(roll)).lower(keys, inst).compile()
-        tc = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        jax.block_until_ready(prog(keys, inst))
-        te = time.perf_counter() - t0
-        cfg = ddpg.make_config("baselines", exploration="gaussian", replay_capacity=10_000, total_steps=1000,
-                               eval_every=1000, eval_episodes=1)
-        tr = ddpg.make_train(cfg, env)
-        hp = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (lanes,) + np.shape(x)),
-                          ddpg.make_hparams(cfg, noise={"sigma": 0.2}))
-        state = sharding.lane_parallel(tr.init)(keys, inst, hp)
-        chunk = sharding.lane_parallel(tr.train_chunk, static_argnums=1)
-        t0 = time.perf_counter()
-        state, _ = chunk(state, cfg.cycles_per_eval)
-        jax.block_until_ready(state)
-        tdc = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        state, _ = chunk(state, cfg.cycles_per_eval)
-        jax.block_until_ready(state)
-        tdr = time.perf_counter() - t0
-        mem = (sharding.device_summary().get("host_peak_rss_bytes") or 0) / 2**20
-        print(f"{args.task} lanes {lanes}: env {lanes * args.steps / te:,.0f} control steps/s (compile {tc:.1f} s); "
-              f"DDPG {lanes * 1000 / tdr:,.0f} env-steps/s incl. updates + eval (first chunk {tdc:.1f} s); "
-              f"host peak RSS {mem:.0f} MiB", flush=True)
+    what = args.what or (["runs"] if args.runs else ["env", "train"])
+    bad = sorted(set(what) - {"env", "train", "runs"})
+    if bad:
+        raise ValueError(f"bench: unknown part(s) {bad}; valid: env, train, runs")
+    dev = sharding.device_summary()
+    device = f"{dev['platform']}: {dev['device_count']} x {dev['device_kinds'][0]}; jax {jax.__version__}"
+    print(device, flush=True)
+    doc = {"meta": run_metadata(vars(args)), "device": dev}
+    if "runs" in what:
+        if not args.runs:
+            raise ValueError("bench runs: give --runs DIR (a reproduce --out folder or a run directory)")
+        doc["runs"] = bench.run_times(args.runs)
+        print(bench.runs_table(doc["runs"]), flush=True)
+    if "env" in what:
+        doc["env"] = bench.env_rates(args.task, args.lanes, steps=args.steps, repeats=args.repeats)
+        print(bench.env_table(doc["env"]), flush=True)
+    if "train" in what:
+        task = args.task
+        doc["train"] = bench.train_rates(task, args.agents, args.lanes, repeats=args.repeats, verbose=True,
+                                         num_envs=args.num_envs, train_steps=args.train_steps,
+                                         ddpg_cycles=args.ddpg_cycles, replay=args.replay,
+                                         eval_episodes=args.eval_episodes, lep_h=args.lep_h)
+        print(f"training on {task}:", flush=True)
+        print(bench.train_table(doc["train"]), flush=True)
+    mem = sharding.peak_memory()
+    print(f"peak memory: device {bench._gib(mem['device_peak_bytes'])} GiB, host {bench._gib(mem['host_peak_rss_bytes'])} "
+          "GiB (resident set)", flush=True)
+    doc["peak_memory"] = mem
+    if args.json:
+        atomic_write_text(args.json, json.dumps(doc, indent=1, default=str))
+        print(f"wrote {args.json}", flush=True)
     return 0
 
 
@@ -269,10 +264,23 @@ def main(argv=None):
     f.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"])
     f.add_argument("--until", default="lep2", choices=["lep1", "lep2"])
     f.add_argument("--out", default="runs/continual")
-    b = sub.add_parser("bench", help="env steps/s and DDPG training steps/s vs lanes")
+    b = sub.add_parser("bench", help="what BENCHMARKS.md quotes: env steps/s (vs bare MJX), training "
+                       "steps/s per algorithm, compile s, peak memory; wall times of stored runs")
+    b.add_argument("what", nargs="*", help="env, train, runs (default: env train; runs alone with --runs)")
     b.add_argument("--task", default="force")
-    b.add_argument("--lanes", type=int, nargs="+", default=[1, 16])
-    b.add_argument("--steps", type=int, default=100)
+    b.add_argument("--lanes", type=int, nargs="+", default=[1, 16], help="batch sizes / lane counts")
+    b.add_argument("--steps", type=int, default=100, help="env control steps per timed call")
+    b.add_argument("--repeats", type=int, default=2, help="timed calls after a warm-up (median)")
+    b.add_argument("--agents", nargs="+", default=["ddpg", "ppo"], choices=["ddpg", "ppo", "lep"],
+                   help="lep: DDPG + an LEP (window --lep-h)")
+    b.add_argument("--num-envs", type=int, default=1, help="envs per lane (DDPG, PPO)")
+    b.add_argument("--train-steps", type=int, default=50, help="DDPG gradient steps per 100-step cycle")
+    b.add_argument("--ddpg-cycles", type=int, default=10, help="DDPG cycles per timed chunk")
+    b.add_argument("--replay", type=int, default=100_000, help="DDPG replay capacity per lane")
+    b.add_argument("--eval-episodes", type=int, default=1, help="evaluation episodes per chunk")
+    b.add_argument("--lep-h", type=int, default=10)
+    b.add_argument("--runs", default=None, help="a reproduce --out folder: wall time etc. of its stored runs")
+    b.add_argument("--json", default=None, help="also write every row here (atomically), with metadata")
     args = ap.parse_args(argv)
     import os
 

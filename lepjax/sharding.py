@@ -300,5 +300,13 @@ def device_summary(devices=None) -> dict:
     }
 
 
+def peak_memory(devices=None) -> dict:
+    """The process' peak memory so far: ``device_peak_bytes`` (the largest ``peak_bytes_in_use`` of the
+    visible devices; None where the backend reports none, as on CPU) and ``host_peak_rss_bytes``."""
+    s = device_summary(devices)
+    peaks = [m["peak_bytes_in_use"] for m in s["memory"] if m and "peak_bytes_in_use" in m]
+    return {"device_peak_bytes": max(peaks) if peaks else None, "host_peak_rss_bytes": s["host_peak_rss_bytes"]}
+
+
 __all__ = ["AXIS", "LaneParallel", "lane_mesh", "lane_sharding", "lane_count", "check_divisible", "pad_lanes",
-           "unpad", "shard_lanes", "lane_parallel", "device_summary"]
+           "unpad", "shard_lanes", "lane_parallel", "device_summary", "peak_memory"]

@@ -8,7 +8,14 @@ os.environ.setdefault("LEPJAX_CACHE_DIR", str(Path(__file__).resolve().parents[1
 # PyAutoLabs/PyAutoFit#1528/#1530 (2026-08), where this flag removed the hangs. Single-threaded Eigen
 # only affects the tests' matmuls, which are tiny. Set before jax is imported.
 _EIGEN = "--xla_cpu_multi_thread_eigen=false"
-if _EIGEN.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _EIGEN).strip()
+# The suite's time goes on compiling MJX programs for tiny runs. XLA's LLVM backend at optimisation
+# level 0 compiles them in about half the time (lepjax.lep.pipeline.CPU_FAST_COMPILE, measured there:
+# 23 s instead of 41 s for the tiny PPO program) and runs them slower, which tiny runs do not feel;
+# results agree with the default level to float rounding. Tests compare runs made under the same
+# flags, never against numbers stored from another build.
+_FAST = "--xla_backend_optimization_level=0"
+for _flag in (_EIGEN, _FAST):
+    if _flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flag).strip()
 
 import lepjax  # noqa: E402,F401  (applies XLA flags + cache before any jax use)

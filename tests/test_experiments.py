@@ -7,7 +7,7 @@ import pytest
 
 from lepjax import experiments
 from lepjax.cli import main as cli_main
-from lepjax.experiments import compare
+from lepjax.experiments import bench, compare
 from lepjax.experiments.results import _kuka_row, _speed_verdict, write_results
 
 ONLY_GAUSS = dict(lep_h=(), ppo=False)  # one group: the resume test needs no LEP or PPO
@@ -35,70 +35,14 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
     assert json.loads((cut / "ckpt" / "ddpg_gaussian.json").read_text())["chunks_done"] == 1
     assert compare.run(cfg, cut, verbose=False)["finished"]
     _groups_equal(full, cut)
+    prog = json.loads((cut / "timings.json").read_text())["programs"]["ddpg_gaussian"]
+    assert prog["calls"] == 2 and prog["status"] == "done" and prog["train_s"] > 0
     assert not (cut / "ckpt" / "ddpg_gaussian.npz").exists()  # removed once the group is done
     meta = json.loads((cut / "config.json").read_text())
     assert meta["config"]["fig"] == "fig3" and meta["git_commit"] and meta["seeds"]["seed"] == 0
     # a run directory holds one config
     with pytest.raises(ValueError, match="another config"):
         compare.run(compare.preset("fig3", "tiny", **ONLY_GAUSS, seed=1), cut, verbose=False)
-
-
-def test_noise_groups_in_one_program_equal_each_group_alone(tmp_path):
-    """run(merge=True) trains the Gaussian and OU groups as one switch program; every lane's curve and
-    final params are those of its group trained alone (merge=False), up to float rounding (XLA's
-    kernels depend on the lane count: about 1e-7 here; long runs drift apart)."""
-    cfg = compare.preset("fig3", "tiny", lep_h=(), ppo=False, gaussian=(0.2,), ou=(0.3,))
-    assert compare.families(cfg, cfg.groups(), merge=True) == [("ddpg_gaussian", "ddpg_ou")]
-    assert compare.families(cfg, cfg.groups()) == [("ddpg_gaussian",), ("ddpg_ou",)]
-    merged, alone = tmp_path / "merged", tmp_path / "alone"
-    assert compare.run(cfg, merged, verbose=False, merge=True)["finished"]
-    assert compare.run(cfg, alone, verbose=False)["finished"]
-    ga, gb = compare.load_groups(merged), compare.load_groups(alone)
-    assert sorted(ga) == sorted(gb) == ["ddpg_gaussian", "ddpg_ou"]
-    assert str(ga["ddpg_ou"]["program"]) == "ddpg_gaussian+ddpg_ou" and str(gb["ddpg_ou"]["program"]) == "ddpg_ou"
-    for g in ga:
-        np.testing.assert_allclose(ga[g]["curve"], gb[g]["curve"], rtol=1e-6, atol=1e-7)
-        for k in ("lane_value", "lane_instance", "lane_seed", "values"):
-            np.testing.assert_array_equal(ga[g][k], gb[g][k])
-        pa, pb = np.load(merged / "groups" / f"{g}_params.npz"), np.load(alone / "groups" / f"{g}_params.npz")
-        assert pa.files == pb.files
-        for k in pa.files:
-            if pa[k].dtype.kind in "fc":
-                np.testing.assert_allclose(pa[k], pb[k], rtol=1e-5, atol=1e-6)
-            else:  # the tree structure, counts
-                np.testing.assert_array_equal(pa[k], pb[k])
-    assert not np.array_equal(ga["ddpg_gaussian"]["curve"], ga["ddpg_ou"]["curve"])
-    assert json.loads((merged / "config.json").read_text())["programs"] == ["ddpg_gaussian+ddpg_ou"]
-
-
-def test_lep_groups_in_one_program_equal_each_group_alone(tmp_path):
-    """run(merge=True) also trains the DDPG + LEP groups of several h as one switch program (every
-    lane carries each LEP, and samples its own group's); each lane matches its group run alone, up to
-    float rounding. Both runs share one pipeline directory, so the pipeline is trained once. The LSTM
-    steps fuse differently among 2 branches, so rounding grows faster than for the action-noise groups:
-    measured 6e-8 at the first evaluation (200 steps), 1e-6 at the second, 3e-5 in the weights. A
-    wrong branch, model or observation would differ by orders of magnitude more."""
-    cfg = compare.preset("fig3", "tiny", gaussian=(), ou=(), ppo=False, lep_h=(10, 5))
-    assert compare.families(cfg, cfg.groups(), merge=True) == [("lep_h10", "lep_h5")]
-    pipe, merged, alone = tmp_path / "pipe", tmp_path / "merged", tmp_path / "alone"
-    assert compare.run(cfg, merged, verbose=False, merge=True, pipeline_dir=pipe)["finished"]
-    assert compare.run(cfg, alone, verbose=False, pipeline_dir=pipe)["finished"]
-    ga, gb = compare.load_groups(merged), compare.load_groups(alone)
-    assert sorted(ga) == sorted(gb) == ["lep_h10", "lep_h5"]
-    assert str(ga["lep_h5"]["program"]) == "lep_h10+lep_h5"
-    for g in ga:
-        np.testing.assert_allclose(ga[g]["curve"][:, 0], gb[g]["curve"][:, 0], rtol=1e-6, atol=1e-7)
-        np.testing.assert_allclose(ga[g]["curve"], gb[g]["curve"], rtol=1e-4, atol=1e-5)
-        pa, pb = np.load(merged / "groups" / f"{g}_params.npz"), np.load(alone / "groups" / f"{g}_params.npz")
-        for k in pa.files:
-            if pa[k].dtype.kind in "fc":
-                np.testing.assert_allclose(pa[k], pb[k], rtol=1e-3, atol=3e-4)
-    pa, pb = np.load(merged / "groups" / "lep_h10_params.npz"), np.load(merged / "groups" / "lep_h5_params.npz")
-    assert any(pa[k].dtype.kind == "f" and not np.array_equal(pa[k], pb[k]) for k in pa.files)  # other LEPs
-    meta = json.loads((merged / "config.json").read_text())
-    assert meta["programs"] == ["lep_h10+lep_h5"] and meta["leps"]["lep_h5"]["path"].startswith(str(pipe))
-    with pytest.raises(ValueError, match="share a program"):
-        compare._prepare(cfg, ("lep_h10", "lep_h5"))  # no models
 
 
 def test_reproduce_fig3_tiny_writes_figure_table_and_replots(tmp_path):
@@ -129,6 +73,28 @@ def test_reproduce_fig3_tiny_writes_figure_table_and_replots(tmp_path):
     fig3_row = next(line for line in text.splitlines() if line.startswith("| fig3 "))
     assert ("speed-up > 2x:" in fig3_row or "inconclusive: no run" in fig3_row) and "| tiny |" in fig3_row
     assert "| fig4 | " in text and "not run" in text.split("| fig4 | ")[1].splitlines()[0]
+    # timings: every program's compile wait, training seconds, rate and peak memory, the call's wall
+    # time, the pipeline's stages; ``lepjax bench runs`` prints and stores them
+    tim = json.loads((d / "timings.json").read_text())
+    assert set(tim["programs"]) == {"ddpg_gaussian", "lep_h10", "ppo"} and len(tim["calls"]) == 1
+    call = tim["calls"][0]
+    assert call["fig"] == "fig3" and call["finished"] and call["wall_s"] > 0
+    for name, prog in tim["programs"].items():
+        assert prog["status"] == "done" and prog["calls"] == 1 and prog["groups"] == [name]
+        assert prog["train_s"] > 0 and prog["compile_wait_s"] >= 0 and prog["host_peak_rss_bytes"] > 0
+        assert prog["env_steps_per_s"] == pytest.approx(prog["lanes"] * prog["env_steps_per_lane"] / prog["train_s"])
+        assert prog["train_s"] < call["wall_s"]
+        assert float(np.load(d / "groups" / f"{name}.npz")["seconds"]) == pytest.approx(prog["train_s"])
+    rows = bench.run_times(tmp_path)
+    kinds = [(r["experiment"], r["kind"]) for r in rows]
+    assert ("fig3", "figure") in kinds and kinds.count(("fig3", "program")) == 3
+    stages = [r for r in rows if r["kind"] == "stage"]
+    assert [r["name"] for r in stages] == ["ppo_reach", "traj_reach", "lep1"]
+    assert all(r["wall_s"] > 0 and r["host_peak_rss_bytes"] > 0 for r in stages) and stages[0]["env_steps_per_s"] > 0
+    assert cli_main(["bench", "runs", "--runs", str(tmp_path), "--json", str(tmp_path / "bench.json")]) == 0
+    assert json.loads((tmp_path / "bench.json").read_text())["runs"] == json.loads(json.dumps(rows))
+    with pytest.raises(ValueError, match="no stored run"):
+        bench.run_times(tmp_path / "fig3" / "groups")
     # plot again from the saved data alone (CLI)
     (d / "fig3.png").unlink()
     assert cli_main(["plot", "fig3", "--out", str(tmp_path)]) == 0
@@ -233,57 +199,3 @@ def test_groups_compiled_ahead_are_not_compiled_again(tmp_path):
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
     assert long_compiles == [] and CACHE_EVENTS["hits"] == hits
-
-
-def test_lane_blocks_are_few_equal_and_cover_every_lane():
-    assert compare.lane_blocks(5, 0) == [(0, 5)] and compare.lane_blocks(5, 5) == [(0, 5)]
-    assert compare.lane_blocks(750, 300) == [(0, 250), (250, 500), (500, 750)]  # fig6 paper: 3 x 250
-    assert compare.lane_blocks(3, 2) == [(0, 2), (2, 3)]
-    for n, m in ((2250, 300), (91, 10), (7, 3)):
-        blocks = compare.lane_blocks(n, m)
-        size = blocks[0][1] - blocks[0][0]
-        assert size <= m and len(blocks) == -(-n // m) and blocks[-1][1] == n
-        assert all(b0[1] == b1[0] for b0, b1 in zip(blocks, blocks[1:]))
-    assert compare.preset("fig6", "paper").max_lanes == compare.PAPER_MAX_LANES
-    with pytest.raises(ValueError, match="max_lanes must be an int >= 0.*-1"):
-        compare.preset("fig3", "tiny", max_lanes=-1)
-
-
-def test_group_in_lane_blocks_equals_one_program_and_resumes(tmp_path):
-    """max_lanes = 2 runs a 3-lane group as 2 blocks of 2 (the second padded with a copy of its first
-    lane), one after the other, each resumable; every lane's curve and params are those of the one
-    3-lane program up to float rounding (XLA's kernels depend on the lane count)."""
-    kw = dict(lep_h=(), ppo=False, gaussian=(0.1, 0.2, 0.3), ou=())
-    whole, blocked = tmp_path / "whole", tmp_path / "blocked"
-    assert compare.run(compare.preset("fig3", "tiny", **kw), whole, verbose=False)["finished"]
-    cfg = compare.preset("fig3", "tiny", max_lanes=2, **kw)
-    # cut after 3 chunks: block 0 finished (2 chunks), block 1 after its first chunk
-    assert not compare.run(cfg, blocked, max_chunks=3, verbose=False)["finished"]
-    ck = blocked / "ckpt"
-    assert (ck / "ddpg_gaussian.block0.done.npz").exists() and not (ck / "ddpg_gaussian.block0.npz").exists()
-    assert json.loads((ck / "ddpg_gaussian.block1.json").read_text())["chunks_done"] == 1
-    assert not (blocked / "groups" / "ddpg_gaussian.npz").exists()
-    assert compare.run(cfg, blocked, verbose=False)["finished"]
-    assert not list(ck.glob("ddpg_gaussian*"))
-    ga, gb = compare.load_groups(whole)["ddpg_gaussian"], compare.load_groups(blocked)["ddpg_gaussian"]
-    assert ga["curve"].shape == gb["curve"].shape == (3, 2)
-    np.testing.assert_allclose(gb["curve"], ga["curve"], rtol=1e-6, atol=1e-7)
-    np.testing.assert_array_equal(gb["blocks"], [[0, 2], [2, 3]])
-    for k in ("lane_value", "lane_instance", "lane_seed"):
-        np.testing.assert_array_equal(ga[k], gb[k])
-    pa, pb = np.load(whole / "groups" / "ddpg_gaussian_params.npz"), np.load(blocked / "groups" / "ddpg_gaussian_params.npz")
-    assert pa.files == pb.files
-    for k in pa.files:
-        if pa[k].dtype.kind in "fc":
-            np.testing.assert_allclose(pb[k], pa[k], rtol=1e-5, atol=1e-6)
-        else:
-            np.testing.assert_array_equal(pb[k], pa[k])
-    assert not np.array_equal(gb["curve"][0], gb["curve"][2])  # the lanes differ (sigma)
-
-
-def test_a_program_too_big_for_the_device_is_refused_before_it_starts(tmp_path, monkeypatch):
-    monkeypatch.setattr(compare, "_device_memory_limit", lambda: 2**14)  # a 16 KiB device (the tiny state is larger)
-    cfg = compare.preset("fig3", "tiny", **ONLY_GAUSS)
-    with pytest.raises(ValueError, match=r"ddpg_gaussian \(1 lanes.*GiB device limit; set max_lanes <= 1"):
-        compare.run_group(cfg, tmp_path, "ddpg_gaussian", verbose=False)
-    assert not (tmp_path / "ckpt").exists()

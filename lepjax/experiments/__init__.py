@@ -17,11 +17,14 @@ continuous-learning pipeline that produces the LEPs runs once per pipeline confi
 LEP1, DDPG + LEP1 and LEP2 stages instead of training them once per figure.
 """
 import dataclasses
+import datetime
 import hashlib
 import json
+import time
 from pathlib import Path
 
 from lepjax.experiments import compare, report
+from lepjax.io import atomic_write_text
 
 FIGURES = ("fig1", "fig3", "fig4", "fig5", "fig6", "fig7")
 PRESETS = ("tiny", "quick", "paper")
@@ -119,14 +122,27 @@ def reproduce(fig: str, preset: str = "quick", out="runs", *, verbose: bool = Tr
     Returns a summary dict (``finished``, ``run_dir``, the figure's statistics)."""
     cfg = config(fig, preset, **overrides)
     d = run_dir(fig, out)
+    t0, start = time.perf_counter(), datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     if fig == "fig1":
         summary = _fig1().run(d, preset, overrides=overrides or None, verbose=verbose)
         _fig1().plot(d)
+        _record_call(d, fig, start, time.perf_counter() - t0, True)
         return {"finished": True, "run_dir": str(d), "summary": summary}
     status = compare.run(cfg, d, max_chunks=max_chunks, verbose=verbose, merge=merge,
                          pipeline_dir=pipeline_dir(out, cfg))
     out_stats = plot(fig, out) if status["finished"] else None
+    _record_call(d, fig, start, time.perf_counter() - t0, status["finished"])
     return {"finished": status["finished"], "run_dir": str(d), "groups": status["groups"], "stats": out_stats}
+
+
+def _record_call(d: Path, fig: str, start_utc: str, wall_s: float, finished: bool) -> None:
+    """Append one ``reproduce`` call (its wall time, pipeline and compilation included) to
+    ``d/timings.json`` (``compare`` records each program there; ``lepjax bench runs`` reads both)."""
+    path = d / "timings.json"
+    doc = json.loads(path.read_text()) if path.exists() else {"format": compare.TIMINGS_FORMAT, "programs": {},
+                                                               "calls": []}
+    doc["calls"].append({"fig": fig, "start_utc": start_utc, "wall_s": wall_s, "finished": finished})
+    atomic_write_text(path, json.dumps(doc, indent=1))
 
 
 def plot(fig: str, out="runs") -> dict:

@@ -22,7 +22,11 @@ files used), ``pipeline/`` (the continuous-learning pipeline that provides LEP1 
 ``lepjax.lep.pipeline``, with ``leps/<stage>_h<h>.npz``: LEPs for other window lengths, trained on the
 pipeline's data; ``run(pipeline_dir=...)`` puts it elsewhere, e.g. shared by figures),
 ``groups/<name>.npz`` (curves of a finished group), ``ckpt/<name>.npz`` + ``.json`` (the
-state of an unfinished program after its last chunk; ``<a>+<b>`` for a shared one). Resuming gives
+state of an unfinished program after its last chunk; ``<a>+<b>`` for a shared one), ``timings.json``
+(per program: seconds waited for its compilation and spent in its chunks, summed over resumed calls
+(on several devices, where programs compile at their first call, the first chunk includes that),
+env-steps/s, and the process' peak device and host memory when it finished; per
+``experiments.reproduce`` call: its wall time). Resuming gives
 the numbers of an uninterrupted run: the chunks are the same jitted program on the same state (tested).
 
 Compilation: before the first group runs, every unfinished group's init and chunk programs are
@@ -52,6 +56,7 @@ from lepjax.lep import LEPConfig, load, load_lep, make_lep_noise, save_lep, summ
 from lepjax.pytree import tree_bytes
 
 FORMAT = "lepjax.experiments.compare/1"
+TIMINGS_FORMAT = "lepjax.experiments.timings/1"
 FIG_TASK = {"fig3": ("reach", "lep1"), "fig4": ("force", "lep1"), "fig5": ("circle", "lep1"),
             "fig6": ("circle_force", "lep2"), "fig7": ("circle_force", "lep2")}
 LEP_DATA_STAGE = {"lep1": "traj_reach", "lep2": "traj_force_circle"}
@@ -438,17 +443,19 @@ def check_memory(name: str, p: _Prepared, state_shape) -> int:
 
 def _run_block(config, run_dir, p, k, tag, budget, verbose):
     """Train block ``k`` of ``p`` from its checkpoint ``ckpt/<tag>`` for at most ``budget`` chunks (None:
-    all). Returns (final state or None if unfinished, chunks run in this call)."""
+    all). Returns (final state or None if unfinished, chunks run in this call, seconds the block's
+    chunks took in all calls so far)."""
     init, chunk = p.init, p.chunk
     args = p.block_args(k)
     n_cycles, n_chunks = _n_cycles(config, p.acfg), p.acfg.n_evals // config.chunk_evals
     ckpt, ckpt_meta = run_dir / "ckpt" / f"{tag}.npz", run_dir / "ckpt" / f"{tag}.json"
     check_memory(tag, p, jax.eval_shape(init.jitted, *args))
-    done = 0
+    done, train_s = 0, 0.0
     if ckpt_meta.exists():
         meta = json.loads(ckpt_meta.read_text())
         like = init(*args)  # the template (typed keys need real arrays, not eval_shape)
         state, done = common.load_state(ckpt, like), int(meta["chunks_done"])
+        train_s = float(meta.get("train_s", 0.0))
         if verbose:
             print(f"[{tag}] resuming after chunk {done}/{n_chunks}", flush=True)
     else:
@@ -456,12 +463,27 @@ def _run_block(config, run_dir, p, k, tag, budget, verbose):
     a, b = p.blocks[k]
     todo = n_chunks - done if budget is None else min(n_chunks - done, budget)
     for _ in lep_pipeline._progress(range(todo), todo, f"{config.fig} {tag} ({b - a} lanes)", verbose):
+        t0 = time.perf_counter()
         state, _ = chunk(state, n_cycles)
         jax.block_until_ready(state)
+        train_s += time.perf_counter() - t0
         done += 1
         common.save_state(ckpt, state)
-        atomic_write_text(ckpt_meta, json.dumps({"chunks_done": done, "n_chunks": n_chunks}))
-    return (state if done == n_chunks else None), todo
+        atomic_write_text(ckpt_meta, json.dumps({"chunks_done": done, "n_chunks": n_chunks, "train_s": train_s}))
+    return (state if done == n_chunks else None), todo, train_s
+
+
+def _record_timing(run_dir: Path, name: str, **fields) -> dict:
+    """Update program ``name``'s entry of ``run_dir/timings.json`` (``lepjax bench runs`` reads it):
+    numbers under ``add`` are summed with the stored ones (seconds over resumed calls), the rest set."""
+    path = run_dir / "timings.json"
+    doc = json.loads(path.read_text()) if path.exists() else {"format": TIMINGS_FORMAT, "programs": {}, "calls": []}
+    entry = doc["programs"].setdefault(name, {})
+    for key, value in fields.pop("add", {}).items():
+        entry[key] = entry.get(key, 0) + value
+    entry.update(fields)
+    atomic_write_text(path, json.dumps(doc, indent=1))
+    return entry
 
 
 def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_chunks=None, verbose=True,
@@ -479,14 +501,18 @@ def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_ch
     if any(o.exists() for o in outs):
         raise ValueError(f"compare: family {family} is partly finished in {run_dir}; run its other groups alone")
     p = _prepare(config, family, model) if prepared is None else prepared
+    name = "+".join(family)
+    t_wait = time.perf_counter()
     if p.compiled is not None:
         try:
             p.compiled.result()
         except BaseException:  # noqa: BLE001  (compiled again below, where the error surfaces)
             pass
-    name = "+".join(family)
+    _record_timing(run_dir, name, groups=list(family), lanes=p.n_lanes, blocks=len(p.blocks),
+                   env_steps_per_lane=p.acfg.total_steps, status="running",
+                   add={"compile_wait_s": time.perf_counter() - t_wait, "calls": 1})
     tags = [name] if len(p.blocks) == 1 else [f"{name}.block{k}" for k in range(len(p.blocks))]
-    t0, budget = time.perf_counter(), max_chunks
+    budget, seconds = max_chunks, 0.0
     curves, params = [], []
     for k, tag in enumerate(tags):
         done_path, params_path = run_dir / "ckpt" / f"{tag}.done.npz", run_dir / "ckpt" / f"{tag}.params.npz"
@@ -495,20 +521,22 @@ def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_ch
             params.append(common.load_state(params_path, like))
             with np.load(done_path) as f:
                 curves.append(f["curve"])
+                seconds += float(f["train_s"]) if "train_s" in f.files else 0.0
             continue
         if budget is not None and budget <= 0:
             return False
-        state, ran = _run_block(config, run_dir, p, k, tag, budget, verbose)
+        state, ran, block_s = _run_block(config, run_dir, p, k, tag, budget, verbose)
         budget = None if budget is None else budget - ran
         if state is None:
             return False
+        seconds += block_s
         a, b = p.blocks[k]
         curve = np.asarray(state.curve, np.float64)[: b - a] / p.env.episode_length
         par = p.agent.params_of(state)  # padded to the block size, like a loaded block's
         if len(tags) > 1:  # keep the block's results, then drop its checkpoint
             common.save_state(params_path, par)
             buf = io.BytesIO()
-            np.savez(buf, curve=curve)
+            np.savez(buf, curve=curve, train_s=block_s)
             atomic_write_bytes(done_path, buf.getvalue())
             (run_dir / "ckpt" / f"{tag}.npz").unlink(missing_ok=True)
             (run_dir / "ckpt" / f"{tag}.json").unlink(missing_ok=True)
@@ -517,7 +545,11 @@ def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_ch
         del state
     curve = np.concatenate(curves)
     params = jax.tree.map(lambda *xs: jnp.concatenate([x[: b - a] for x, (a, b) in zip(xs, p.blocks)]), *params)
-    seconds, a = time.perf_counter() - t0, 0
+    mem = sharding.peak_memory()
+    _record_timing(run_dir, name, status="done", train_s=seconds,
+                   env_steps_per_s=p.n_lanes * p.acfg.total_steps / max(seconds, 1e-9),
+                   device_peak_bytes=mem["device_peak_bytes"], host_peak_rss_bytes=mem["host_peak_rss_bytes"])
+    a = 0
     for g, out, (v_of, i_of, s_of) in zip(family, outs, p.lanes):
         b = a + len(v_of)
         buf = io.BytesIO()

@@ -77,7 +77,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax import envs, normalize
+from lepjax import envs, normalize, sharding
 from lepjax.agents import common, ddpg, ppo
 from lepjax.io import atomic_write_bytes, atomic_write_text, run_metadata
 from lepjax.lep.dataset import TrajectoryDataset, concat
@@ -937,7 +937,8 @@ def run_pipeline(config: PipelineConfig, out_dir, *, force: bool = False, redo=(
             ctx.timings["total_s"] = time.perf_counter() - t0
             record = {"format": FORMAT, "stage": name, "run_id": uuid.uuid4().hex, "inputs": inputs,
                       "config": _jsonable(stage_config(config, name)), "pipeline_config": config.to_dict(),
-                      "timings": ctx.timings, "counts": counts, "compiler_options": compiler_options or {},
+                      "timings": ctx.timings, "memory": sharding.peak_memory(), "counts": counts,
+                      "compiler_options": compiler_options or {},
                       "outputs": sorted(p.name for p in d.iterdir()), "metadata": run_metadata(config.to_dict())}
             _write_json(done_path, record)  # LAST
             records[name], status[name], reasons[name] = json.loads(done_path.read_text()), "ran", reason

@@ -1,0 +1,56 @@
+"""``lepjax.experiments.bench`` and ``lepjax bench``: the numbers BENCHMARKS.md quotes, measured on
+tiny batches (the point mass for the agents: cheap compiles; the KUKA reach task for env vs bare
+MJX). Stored-run timings are tested with the fig3 run in test_experiments."""
+import json
+
+import numpy as np
+import pytest
+
+from lepjax.cli import main as cli_main
+from lepjax.experiments import bench
+
+
+def test_env_rates_against_the_bare_mjx_loop():
+    (row,) = bench.env_rates("reach", [2], steps=4, repeats=1)
+    assert row["task"] == "reach" and row["lanes"] == 2 and row["ctrl_steps_per_call"] == 4
+    assert row["env_ctrl_steps_per_s"] > 0 and row["bare_ctrl_steps_per_s"] > 0 and row["compile_bare_s"] > 0
+    assert row["env_over_bare"] == pytest.approx(row["env_ctrl_steps_per_s"] / row["bare_ctrl_steps_per_s"])
+    assert "| reach | 2 |" in bench.env_table([row])
+    (pm,) = bench.env_rates("pointmass", [3], steps=5, repeats=1)  # no MJX model: no bare line
+    assert "bare_ctrl_steps_per_s" not in pm and pm["env_ctrl_steps_per_s"] > 0
+
+
+def test_train_rates_for_every_algorithm():
+    rows = bench.train_rates("pointmass", ["ddpg", "ppo", "lep"], [2], repeats=1, ddpg_cycles=2, replay=1000,
+                             num_envs=2, lep_h=4)
+    assert [(r["agent"], r["noise"]) for r in rows] == [("ddpg", "gaussian"), ("ppo", None), ("lep", "h4")]
+    for r in rows:
+        assert r["lanes"] == 2 and r["num_envs"] == 2 and r["losses_finite"] and r["task"] == "pointmass"
+        assert r["train_steps_per_s"] > 0 and r["incl_eval_steps_per_s"] <= r["train_steps_per_s"] * (1 + 1e-9)
+        assert set(r["compile_s"]) == {"init", "chunk", "eval"} and r["lower_compile_s"] > 0
+        assert r["state_bytes"] > 0 and r["host_peak_rss_bytes"] > 0
+    ddpg_row, ppo_row, lep_row = rows
+    assert ddpg_row["chunk_steps_per_lane"] == 2 * 100 * 2 and ddpg_row["grad_steps_per_lane"] == 2 * 50
+    assert ppo_row["chunk_steps_per_lane"] == 2048 and ppo_row["grad_steps_per_lane"] == 10 * 32
+    assert lep_row["state_bytes"] > ddpg_row["state_bytes"]  # each lane carries its LSTM
+    table = bench.train_table(rows)
+    assert "ddpg + LEP (h4), 2 envs/lane" in table and "| ppo, 2 envs/lane |" in table
+    with pytest.raises(ValueError, match="unknown agent 'sac'"):
+        bench.TrainCase("sac", None, 1, None)
+    with pytest.raises(ValueError, match=r"must divide 2048 \(Baselines. batch\), got 3"):
+        bench.train_rates("pointmass", ["ppo"], [1], num_envs=3)
+
+
+def test_cli_bench_prints_and_writes_json(tmp_path, capsys):
+    out = tmp_path / "b.json"
+    assert cli_main(["bench", "env", "train", "--task", "pointmass", "--lanes", "2", "--steps", "5", "--repeats",
+                     "1", "--agents", "ppo", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| pointmass | 2 |" in text and "| ppo | 2 |" in text and "peak memory" in text
+    doc = json.loads(out.read_text())
+    assert doc["env"][0]["lanes"] == 2 and doc["train"][0]["agent"] == "ppo" and doc["meta"]["git_commit"]
+    assert np.isfinite(doc["train"][0]["train_steps_per_s"]) and doc["device"]["device_count"] >= 1
+    assert cli_main(["bench", "walltime"]) == 2
+    assert "unknown part(s) ['walltime']" in capsys.readouterr().err
+    assert cli_main(["bench", "runs"]) == 2 and "--runs DIR" in capsys.readouterr().err
+    assert cli_main(["bench", "runs", "--runs", str(tmp_path / "nothing")]) == 2
