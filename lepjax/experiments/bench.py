@@ -450,11 +450,16 @@ def runs_table(rows) -> str:
     lines = ["| experiment | what | lanes | env steps / lane | wall s | compile wait s | train s | env-steps/s | "
              "peak device GiB | peak host GiB |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        what = {"figure": f"{r['name']}: {r['calls']} call(s), {'finished' if r['finished'] else 'unfinished'}",
-                "pipeline": f"pipeline ({r['name']}), {'finished' if r['finished'] else 'unfinished'}",
-                "program": f"program {r['name']}" + (f" ({r.get('blocks')} blocks)" if r.get("blocks", 1) > 1 else "")
-                + ("" if r.get("status") == "done" else " (running)"),
-                "stage": f"stage {r['name']}"}[r["kind"]]
+        done = "finished" if r.get("finished") else "unfinished"
+        if r["kind"] == "figure":
+            what = f"{r['name']}: {r['calls']} call(s), {done}"
+        elif r["kind"] == "pipeline":
+            what = f"pipeline ({r['name']}), {done}"
+        elif r["kind"] == "program":
+            what = (f"program {r['name']}" + (f" ({r['blocks']} blocks)" if r.get("blocks", 1) > 1 else "")
+                    + ("" if r.get("status") == "done" else " (unfinished)"))
+        else:
+            what = f"stage {r['name']}"
         lines.append(f"| {r['experiment']} | {what} | {r.get('lanes') or '-'} | {r.get('env_steps_per_lane') or '-'} "
                      f"| {_s(r.get('wall_s'))} | {_s(r.get('compile_wait_s'))} | {_s(r.get('train_s'))} "
                      f"| {_rate(r.get('env_steps_per_s'))} | {_gib(r.get('device_peak_bytes'))} "
