@@ -6,7 +6,9 @@ os.environ.setdefault("LEPJAX_CACHE_DIR", str(Path(__file__).resolve().parents[1
 # XLA:CPU's multi-threaded Eigen pool can wedge on vmapped programs: the suite once hung for good in
 # a plain evaluation here (every thread parked on a futex in jax.Array._value), as reported in
 # PyAutoLabs/PyAutoFit#1528/#1530 (2026-08), where this flag removed the hangs. Single-threaded Eigen
-# only affects the tests' matmuls, which are tiny. Set before jax is imported.
+# only affects the tests' matmuls, which are tiny. Set before jax is imported. It did not remove the
+# hang of batched LAPACK calls re-entering the pool (gdb: two workers in lapack_sgeqrf_ffi ->
+# ParallelBatchMap); lepjax.linalg does (one matrix per LAPACK call under vmap).
 _EIGEN = "--xla_cpu_multi_thread_eigen=false"
 # The suite's time goes on compiling MJX programs for tiny runs. XLA's LLVM backend at optimisation
 # level 0 compiles them in about half the time (lepjax.lep.pipeline.CPU_FAST_COMPILE, measured there:

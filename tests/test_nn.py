@@ -2,6 +2,7 @@
 import math
 
 import jax
+import jax.extend
 import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
@@ -284,3 +285,35 @@ def test_lstm_gradient_finite_difference():
 def test_invalid_inputs_raise(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def _lapack_operand_ranks(jaxpr, names=("qr", "geqrf", "svd", "gesdd")):
+    """Ranks of the operands of LAPACK-backed primitives anywhere in ``jaxpr`` (scan bodies too)."""
+    ranks = []
+    for eqn in jaxpr.eqns:
+        if any(n in eqn.primitive.name for n in names):
+            ranks += [v.aval.ndim for v in eqn.invars]
+        for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+            ranks += _lapack_operand_ranks(sub, names)
+    return ranks
+
+
+def test_lapack_calls_see_one_matrix_under_vmap_with_the_batched_numbers():
+    """A batched LAPACK call on XLA:CPU fans out into the thread pool it runs on and can hang the
+    process (lepjax.linalg); under vmap lepjax's qr / pinv call LAPACK once per matrix, with the
+    numbers of the batched call, and so does every orthogonal initialiser."""
+    from lepjax import linalg
+    from lepjax.nn import orthogonal
+
+    a = jax.random.normal(jax.random.key(1), (3, 2, 9, 4))
+    for f, ref in ((linalg.qr, jnp.linalg.qr), (linalg.pinv, jnp.linalg.pinv)):
+        batched = jax.vmap(jax.vmap(f))
+        assert _lapack_operand_ranks(jax.make_jaxpr(batched)(a).jaxpr) == [2]  # one 2-D matrix per call
+        assert _lapack_operand_ranks(jax.make_jaxpr(ref)(a).jaxpr) == [4]  # what plain jnp would batch
+        for x, y in zip(jax.tree.leaves(jax.jit(batched)(a)), jax.tree.leaves(jax.jit(ref)(a))):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    init = orthogonal(1.0)
+    keys = jax.random.split(jax.random.key(0), 4)
+    lanes = jax.vmap(lambda k: init(k, (17, 64)))
+    assert _lapack_operand_ranks(jax.make_jaxpr(lanes)(keys).jaxpr) == [2]
+    np.testing.assert_array_equal(np.asarray(jax.jit(lanes)(keys)), np.stack([np.asarray(init(k, (17, 64))) for k in keys]))

@@ -10,6 +10,7 @@ Used to calibrate and freeze success thresholds (``lepjax.envs.success``) and as
 import jax
 import jax.numpy as jnp
 
+from lepjax import linalg
 from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
 from lepjax.pytree import pytree_dataclass
@@ -154,7 +155,7 @@ def make_scripted_policy(env):
         down = jnp.array([jnp.sin(sc.tilt), 0.0, -jnp.cos(sc.tilt)])
         m = KP_ORI * jnp.cross(axis, down) - KD_ORI * (jr @ qd)
         j6 = jnp.concatenate([jp, jr], axis=0)
-        null = jnp.eye(C.N_JOINTS) - jnp.linalg.pinv(j6) @ j6
+        null = jnp.eye(C.N_JOINTS) - linalg.pinv(j6) @ j6  # one LAPACK call per matrix under vmap
         tau = jp.T @ f + jr.T @ m + null.T @ (KP_POST * (home - d.qpos) - KD_POST * qd) + DAMPING_COMPENSATION * damping * qd
         return jnp.clip(tau / scale, -1.0, 1.0), (integral, start)
 

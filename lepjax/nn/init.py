@@ -11,6 +11,8 @@ import operator
 import jax
 import jax.numpy as jnp
 
+from lepjax import linalg
+
 DDPG_FINAL_INIT_SCALE = 3e-3
 """Final-layer weights and biases of the DDPG actor and critic ~ U(-3e-3, 3e-3) (Lillicrap et al. 2015, Sec. 7)."""
 
@@ -100,7 +102,7 @@ def orthogonal(gain):
             raise ValueError(f"orthogonal: needs a 2-D (in, out) weight shape, got {shape}")
         n_in, n_out = shape
         a = jax.random.normal(key, (max(n_in, n_out), min(n_in, n_out)), jnp.float32)
-        q, r = jnp.linalg.qr(a)  # reduced: q (max, min) with orthonormal columns
+        q, r = linalg.qr(a)  # reduced: q (max, min) with orthonormal columns (one LAPACK call per matrix)
         q = q * jnp.where(jnp.diagonal(r) < 0, -1.0, 1.0)
         if n_in < n_out:
             q = q.T
