@@ -400,7 +400,9 @@ def test_ddpg_critic_takes_action_after_first_hidden_layer():
 
 # --------------------------------------------------------------------------- PPO
 
-PPO_KW = dict(n_steps=1024, n_minibatches=16, total_steps=81920, eval_every=40960, eval_episodes=1)
+# 160 k steps: at 80 k a lane sat at 0.75 of the expert in one run (rounding alone had changed, with
+# XLA opt level 0 and a new QR batching rule), while at 160 k both lanes were above 0.94 of it.
+PPO_KW = dict(n_steps=1024, n_minibatches=16, total_steps=163840, eval_every=40960, eval_episodes=1)
 
 
 # two envs per lane: the tiny runs also cover num_envs > 1
@@ -431,7 +433,7 @@ def ppo_tiny():
 
 def test_ppo_learns_pointmass(ppo_run):
     cfg, trainer, out = ppo_run
-    assert out.curve.shape == (2, cfg.n_evals) and list(trainer.eval_steps) == [40960, 81920]
+    assert out.curve.shape == (2, cfg.n_evals) and list(trainer.eval_steps) == [40960, 81920, 122880, 163840]
     for i, p in enumerate(INSTANCES):
         expert, zero, final = _expert_return(p), _zero_return(p), float(out.curve[i, -1])
         print(f"ppo lane {i}: eval {np.asarray(out.curve[i])} expert {expert:.2f} zero policy {zero:.3f}")
