@@ -69,8 +69,7 @@ def Case(agent, noise, lanes, n_envs, env, args):
                      replay=args.replay, eval_episodes=args.eval_episodes, seed=args.seed)
 
 
-def markdown(rows, device):
-    return train_table(rows, device)
+markdown = train_table  # (rows, device) -> the markdown table
 
 
 def _train_steps(args, n_envs):

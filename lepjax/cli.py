@@ -205,12 +205,11 @@ def _bench(args):
         doc["env"] = bench.env_rates(args.task, args.lanes, steps=args.steps, repeats=args.repeats)
         print(bench.env_table(doc["env"]), flush=True)
     if "train" in what:
-        task = args.task
-        doc["train"] = bench.train_rates(task, args.agents, args.lanes, repeats=args.repeats, verbose=True,
+        doc["train"] = bench.train_rates(args.task, args.agents, args.lanes, repeats=args.repeats, verbose=True,
                                          num_envs=args.num_envs, train_steps=args.train_steps,
                                          ddpg_cycles=args.ddpg_cycles, replay=args.replay,
                                          eval_episodes=args.eval_episodes, lep_h=args.lep_h)
-        print(f"training on {task}:", flush=True)
+        print(f"training on {args.task}:", flush=True)
         print(bench.train_table(doc["train"]), flush=True)
     mem = sharding.peak_memory()
     print(f"peak memory: device {bench._gib(mem['device_peak_bytes'])} GiB, host {bench._gib(mem['host_peak_rss_bytes'])} "

@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 
 from lepjax.experiments import compare, report
-from lepjax.io import atomic_write_text
 
 FIGURES = ("fig1", "fig3", "fig4", "fig5", "fig6", "fig7")
 PRESETS = ("tiny", "quick", "paper")
@@ -138,11 +137,8 @@ def reproduce(fig: str, preset: str = "quick", out="runs", *, verbose: bool = Tr
 def _record_call(d: Path, fig: str, start_utc: str, wall_s: float, finished: bool) -> None:
     """Append one ``reproduce`` call (its wall time, pipeline and compilation included) to
     ``d/timings.json`` (``compare`` records each program there; ``lepjax bench runs`` reads both)."""
-    path = d / "timings.json"
-    doc = json.loads(path.read_text()) if path.exists() else {"format": compare.TIMINGS_FORMAT, "programs": {},
-                                                               "calls": []}
-    doc["calls"].append({"fig": fig, "start_utc": start_utc, "wall_s": wall_s, "finished": finished})
-    atomic_write_text(path, json.dumps(doc, indent=1))
+    call = {"fig": fig, "start_utc": start_utc, "wall_s": wall_s, "finished": finished}
+    compare.update_timings(d, lambda doc: doc["calls"].append(call))
 
 
 def plot(fig: str, out="runs") -> dict:

@@ -473,17 +473,27 @@ def _run_block(config, run_dir, p, k, tag, budget, verbose):
     return (state if done == n_chunks else None), todo, train_s
 
 
-def _record_timing(run_dir: Path, name: str, **fields) -> dict:
-    """Update program ``name``'s entry of ``run_dir/timings.json`` (``lepjax bench runs`` reads it):
-    numbers under ``add`` are summed with the stored ones (seconds over resumed calls), the rest set."""
-    path = run_dir / "timings.json"
+def update_timings(run_dir, change) -> None:
+    """``change(doc)`` applied to ``run_dir/timings.json`` ({"programs": {...}, "calls": [...]}, created
+    if absent), written back atomically (``lepjax bench runs`` reads it)."""
+    path = Path(run_dir) / "timings.json"
     doc = json.loads(path.read_text()) if path.exists() else {"format": TIMINGS_FORMAT, "programs": {}, "calls": []}
-    entry = doc["programs"].setdefault(name, {})
-    for key, value in fields.pop("add", {}).items():
-        entry[key] = entry.get(key, 0) + value
-    entry.update(fields)
+    change(doc)
     atomic_write_text(path, json.dumps(doc, indent=1))
-    return entry
+
+
+def _record_timing(run_dir: Path, name: str, **fields) -> None:
+    """Update program ``name``'s entry of ``run_dir/timings.json``: numbers under ``add`` are summed with
+    the stored ones (seconds over resumed calls), the rest set."""
+    add = fields.pop("add", {})
+
+    def change(doc):
+        entry = doc["programs"].setdefault(name, {})
+        for key, value in add.items():
+            entry[key] = entry.get(key, 0) + value
+        entry.update(fields)
+
+    update_timings(run_dir, change)
 
 
 def run_group(config: CompareConfig, run_dir: Path, group, *, model=None, max_chunks=None, verbose=True,
