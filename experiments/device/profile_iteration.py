@@ -1,0 +1,144 @@
+"""Where one DDPG / PPO training iteration spends its time on a GPU (issue 14, part 3).
+
+A DDPG cycle is ``rollout_steps`` (100) env iterations (every lane's E envs stepped together, the
+noise drawn, the replay written) and then ``train_steps`` gradient steps. The step is latency-bound,
+so the cost of a cycle is about 100 t_env(B = L x E) + K t_grad(L). This script times chunks of the
+real programs (``lepjax.experiments.bench.TrainCase``) that differ only in K, and solves for
+t_env and t_grad:
+
+    chunk(K) - eval = n_cycles * (100 t_env + K t_grad)
+
+Cases (force task: the table, as in the contact tasks): DDPG Gaussian at (L, E, K) for K in
+{1, 101}; DDPG + LEP (h 25) at K = 1 (the LSTM's cost per env step); PPO at (L, E). Programs are
+lowered one after the other, compiled in ``--compile-threads`` threads, then run one at a time.
+It also counts the kernels (HLO fusions and custom calls) of each compiled chunk.
+
+    python experiments/device/profile_iteration.py --out $OUT/profile.json
+"""
+import argparse
+import concurrent.futures
+import json
+import os
+import re
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+import lepjax  # noqa: E402,F401
+
+import jax  # noqa: E402
+
+from lepjax import envs  # noqa: E402
+from lepjax.experiments.bench import TrainCase  # noqa: E402
+from lepjax.io import atomic_write_text, run_metadata  # noqa: E402
+
+
+def kernel_counts(compiled) -> dict:
+    """Fusions / custom calls / while loops in a compiled program's HLO text (a kernel-count proxy)."""
+    try:
+        text = compiled.as_text()
+    except Exception as e:  # noqa: BLE001  (some backends keep no text)
+        return {"error": str(e)}
+    return {"fusion": len(re.findall(r"= \S+ fusion\(", text)), "custom_call": len(re.findall(r"custom-call\(", text)),
+            "while": len(re.findall(r" while\(", text)), "hlo_chars": len(text)}
+
+
+def parse_case(s):
+    """agent:L:E:K, e.g. ddpg:800:16:1, lep:320:16:1, ppo:180:16:0."""
+    a, L, E, K = s.split(":")
+    return a, int(L), int(E), int(K)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--task", default="force")
+    ap.add_argument("--cases", nargs="+", default=["ddpg:800:16:1", "ddpg:800:16:101", "ddpg:800:8:1",
+                                                    "ddpg:1600:16:1", "lep:320:16:1", "ppo:180:16:0"])
+    ap.add_argument("--cycles", type=int, default=5, help="DDPG cycles per timed chunk")
+    ap.add_argument("--replay", type=int, default=20_000)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--compile-threads", type=int, default=4)
+    ap.add_argument("--time-budget-s", type=float, default=520)
+    ap.add_argument("--compile-only", action="store_true", help="lower + compile, record the times, run nothing")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args(argv)
+    t_start = time.time()
+    env = envs.make(args.task)
+    doc = {"meta": run_metadata(vars(args)), "device": str(jax.devices()[0]),
+           "device_kind": jax.devices()[0].device_kind, "rows": []}
+    out = Path(args.out)
+
+    def save():
+        atomic_write_text(out, json.dumps(doc, indent=1, default=str))
+
+    cases = []
+    for spec in args.cases:
+        a, L, E, K = parse_case(spec)
+        kw = dict(num_envs=E, replay=args.replay, eval_episodes=1, lep_h=25)
+        if a == "ppo":
+            c = TrainCase("ppo", None, L, env, num_envs=E, eval_episodes=1)
+        else:
+            c = TrainCase(a, "gaussian" if a == "ddpg" else None, L, env, train_steps=K, ddpg_cycles=args.cycles, **kw)
+        c.spec = spec
+        t0 = time.perf_counter()
+        c.lower()
+        c.lower_s = time.perf_counter() - t0
+        print(f"lowered {spec} in {c.lower_s:.1f} s", flush=True)
+        cases.append(c)
+
+    def compile_case(c):
+        t0 = time.perf_counter()
+        for what in ("chunk", "init", "eval"):
+            c.compile_one(what)
+        c.compile_wall_s = time.perf_counter() - t0
+        return c
+
+    with concurrent.futures.ThreadPoolExecutor(args.compile_threads) as pool:
+        for c in pool.map(compile_case, cases):
+            print(f"compiled {c.spec}: {c.compile_s}", flush=True)
+    doc["compile_done_s"] = time.time() - t_start
+    doc["compile"] = {c.spec: dict(c.compile_s, lower=c.lower_s, wall=c.compile_wall_s) for c in cases}
+    save()
+    if args.compile_only:
+        return
+    for c in cases:
+        if time.time() - t_start > args.time_budget_s:
+            print(f"budget: skipping {c.spec}", flush=True)
+            continue
+        row = c.run(args.repeats)
+        row.update(spec=c.spec, lower_s=c.lower_s, compile_wall_s=c.compile_wall_s,
+                   kernels=kernel_counts(c.compiled["chunk"]))
+        doc["rows"].append(row)
+        save()
+        print(f"{c.spec}: chunk {row['t_chunk_s']:.3f} s, eval {row['t_eval_s']:.3f} s, "
+              f"{row['train_steps_per_s']:,.0f} env-steps/s, kernels {row['kernels']}", flush=True)
+        del c.compiled
+    # solve for t_env, t_grad from the ddpg K pairs at the same (L, E)
+    by = {r["spec"]: r for r in doc["rows"]}
+    derived = []
+    for spec, r in by.items():
+        a, L, E, K = parse_case(spec)
+        if a != "ddpg" or K != 1:
+            continue
+        r2 = by.get(f"ddpg:{L}:{E}:101")
+        n = args.cycles
+        per_cycle = (r["t_chunk_s"] - r["t_eval_s"]) / n
+        d = {"L": L, "E": E, "cycle_s_K1": per_cycle}
+        if r2:
+            t_grad = ((r2["t_chunk_s"] - r2["t_eval_s"]) / n - per_cycle) / 100
+            d.update(t_grad_ms=1e3 * t_grad, t_env_ms=1e3 * (per_cycle - t_grad) / 100)
+        else:
+            d.update(t_env_ms_upper=1e3 * per_cycle / 100)
+        derived.append(d)
+    doc["derived"] = derived
+    doc["total_s"] = time.time() - t_start
+    save()
+    print(json.dumps(derived, indent=1))
+
+
+if __name__ == "__main__":
+    main()
