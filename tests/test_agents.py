@@ -55,28 +55,76 @@ def _assert_trees_close(a, b, rtol=1e-4, atol=1e-5):
 # --------------------------------------------------------------------------- replay
 
 
-def test_replay_ring_overwrites_oldest_and_counts():
-    buf = replay.init(5, 2, 1)
-    for i in range(7):
-        buf = replay.add(buf, jnp.full(2, i), jnp.full(1, -i), float(i), jnp.full(2, i + 0.5), i == 3, i == 4)
-    assert buf.capacity == 5 and int(buf.pos) == 2 and int(buf.size) == 5
-    np.testing.assert_array_equal(buf.obs[:, 0], [5, 6, 2, 3, 4])
-    np.testing.assert_array_equal(buf.action[:, 0], [-5, -6, -2, -3, -4])
-    np.testing.assert_array_equal(buf.next_obs[:, 0], [5.5, 6.5, 2.5, 3.5, 4.5])
-    np.testing.assert_array_equal(buf.terminated, [False, False, False, True, False])
-    np.testing.assert_array_equal(buf.truncated, [False, False, False, False, True])
+def _all_pairs(buf, n=4000, seed=0):
+    """Many sampled transitions, as numpy."""
+    per = buf.capacity
+    keys = jax.random.split(jax.random.key(seed), -(-n // per))
+    b = jax.jit(jax.vmap(lambda k: replay.sample(k, buf, per)))(keys)
+    return {f: np.asarray(getattr(b, f)).reshape((-1,) + getattr(b, f).shape[2:])
+            for f in ("obs", "action", "reward", "next_obs", "terminated", "truncated")}
 
 
-def test_replay_samples_only_filled_entries_uniformly():
-    buf = replay.init(16, 1, 1)
+def test_replay_ring_overwrites_oldest_and_rebuilds_next_obs():
+    """One stream: obs i, continuous next obs i + 1, except a time-limit cut after i = 4 (true final obs
+    99, then a reset to 0) and a termination after i = 7; the ring of 5 keeps the newest 5."""
+    buf = replay.init(5, 2, 1, episode_length=2)
+    seq = [0, 1, 2, 3, 4, 0, 1, 2, 3]  # obs of the 9 steps: reset after step 4
+    for i, o in enumerate(seq):
+        trunc, term = i == 4, i == 7
+        nxt = 99.0 if trunc else (seq[i + 1] if i + 1 < len(seq) else o + 1)
+        buf = replay.add(buf, jnp.full(2, o, jnp.float32), jnp.full(1, -i, jnp.float32), float(i),
+                         jnp.full(2, nxt, jnp.float32), term, trunc)
+    assert buf.capacity == 5 and int(buf.pos) == 4 and int(buf.size) == 5
+    np.testing.assert_array_equal(np.asarray(buf.obs[:, 0]), [0, 1, 2, 3, 4])  # slots 0-3: steps 5-8, slot 4: step 4
+    b = _all_pairs(buf)
+    steps = -b["action"][:, 0]
+    assert set(np.unique(steps)) == {4, 5, 6, 7}  # the newest (step 8) has no next obs yet: never drawn
+    want_next = {4: 99.0, 5: 1.0, 6: 2.0, 7: 3.0}
+    np.testing.assert_array_equal(b["next_obs"][:, 0], [want_next[int(t)] for t in steps])
+    np.testing.assert_array_equal(b["truncated"], steps == 4)
+    np.testing.assert_array_equal(b["terminated"], steps == 7)
+    np.testing.assert_array_equal(b["reward"], steps)
+
+
+def test_replay_streams_keep_their_own_next_obs_and_sample_uniformly():
+    """S = 3 streams written together over a wrapping ring: every sampled transition's next obs is its
+    own stream's next one (or its own stored final obs after a cut), and every slot is equally likely."""
+    S, C, L = 3, 12, 2
+    buf = replay.init(C, 2, 1, streams=S, episode_length=L)
+    add = jax.jit(replay.add_batch)
+    t = np.zeros(S)
+    for step in range(9):
+        obs = np.stack([np.arange(S) * 100 + t, np.full(S, step)], -1).astype(np.float32)
+        trunc = (t == L - 1) & (np.arange(S) != 1)  # streams 0 and 2 cut every L steps, stream 1 never
+        nxt_t = np.where(trunc, 0, t + 1)
+        final = np.stack([np.arange(S) * 100 + 50 + step, np.full(S, -1)], -1).astype(np.float32)
+        cont = np.stack([np.arange(S) * 100 + nxt_t, np.full(S, step + 1)], -1).astype(np.float32)
+        nxt = np.where(trunc[:, None], final, cont)
+        buf = add(buf, obs, np.full((S, 1), step, np.float32), np.zeros(S, np.float32), nxt, np.zeros(S, bool), trunc)
+        t = nxt_t
+    assert int(buf.size) == C and int(buf.pos) == (9 * S) % C
+    b = _all_pairs(buf, 20000)
+    stream, step = (b["obs"][:, 0] // 100).astype(int), b["obs"][:, 1]
+    assert set(np.unique(step)) == {5, 6, 7}  # 4 steps kept per stream, the newest never drawn
+    cut = b["truncated"]
+    np.testing.assert_array_equal(b["next_obs"][cut, 0], stream[cut] * 100 + 50 + step[cut])
+    np.testing.assert_array_equal(b["next_obs"][~cut, 1], step[~cut] + 1)
+    np.testing.assert_array_equal(b["next_obs"][~cut, 0] // 100, stream[~cut])
+    _, counts = np.unique(b["obs"], axis=0, return_counts=True)
+    assert len(counts) == 9 and np.all(np.abs(counts / len(step) - 1 / 9) < 0.015)
+
+
+def test_replay_float16_storage():
+    buf = replay.init(8, 2, 1, dtype="float16")
+    assert buf.obs.dtype == jnp.float16 and buf.action.dtype == jnp.float16 and buf.reward.dtype == jnp.float32
+    x = np.float32(2.0 + 3e-4)
     for i in range(3):
-        buf = replay.add(buf, jnp.full(1, i + 1.0), jnp.zeros(1), 0.0, jnp.zeros(1), False)
-    keys = jax.random.split(jax.random.key(0), 200)
-    batch = jax.jit(jax.vmap(lambda k: replay.sample(k, buf, 16)))(keys)
-    assert batch.obs.shape == (200, 16, 1) and batch.terminated.shape == (200, 16)
-    values, counts = np.unique(np.asarray(batch.obs).ravel(), return_counts=True)
-    np.testing.assert_array_equal(values, [1.0, 2.0, 3.0])  # never an empty (zero) slot
-    assert np.all(np.abs(counts / 3200 - 1 / 3) < 0.04)
+        buf = replay.add(buf, jnp.full(2, x), jnp.full(1, 0.3), 1.0 + 1e-6, jnp.full(2, x), False, False)
+    b = _all_pairs(buf, 16)
+    assert b["obs"].dtype == np.float32 and b["reward"][0] == np.float32(1.0 + 1e-6)
+    np.testing.assert_allclose(b["obs"], np.float16(x), rtol=0)  # rounded to 11 significant bits
+    assert abs(b["obs"][0, 0] - x) < 2e-3 and abs(b["action"][0, 0] - 0.3) < 3e-4
+    assert replay.bytes_per_transition(17, 7, "float16") == 55 and replay.bytes_per_transition(17, 7) == 103
 
 
 def test_replay_validation():
@@ -84,27 +132,15 @@ def test_replay_validation():
         replay.sample(jax.random.key(0), replay.init(8, 2, 1), 16)
     with pytest.raises(ValueError, match="capacity"):
         replay.init(0, 2, 1)
+    with pytest.raises(ValueError, match="multiple of streams"):
+        replay.init(10, 2, 1, streams=3)
+    with pytest.raises(ValueError, match="dtype"):
+        replay.init(10, 2, 1, dtype="bfloat16")
     with pytest.raises(ValueError, match="expected obs"):
         replay.add(replay.init(4, 2, 1), jnp.zeros(3), jnp.zeros(1), 0.0, jnp.zeros(3), False)
-
-
-def test_replay_add_batch_equals_sequential_adds():
-    rng = np.random.default_rng(0)
-    one, many = replay.init(5, 2, 1), replay.init(5, 2, 1)
-    for n in (3, 1, 4):  # the third batch wraps around the ring
-        o, a, o2 = (rng.normal(size=(n, d)).astype(np.float32) for d in (2, 1, 2))
-        r, term, trunc = rng.normal(size=n).astype(np.float32), rng.random(n) < 0.5, rng.random(n) < 0.5
-        many = jax.jit(replay.add_batch)(many, o, a, r, o2, term, trunc)
-        for i in range(n):
-            one = replay.add(one, o[i], a[i], r[i], o2[i], term[i], trunc[i])
-    assert int(many.pos) == 3 and int(many.size) == 5
-    _assert_trees_close(many, one, rtol=0, atol=0)
-    with pytest.raises(ValueError, match="do not fit"):
-        replay.add_batch(replay.init(2, 2, 1), np.zeros((3, 2)), np.zeros((3, 1)), np.zeros(3), np.zeros((3, 2)),
-                         np.zeros(3, bool), np.zeros(3, bool))
-    with pytest.raises(ValueError, match=r"expected obs/next_obs \(n, 2\)"):
-        replay.add_batch(replay.init(4, 2, 1), np.zeros((3, 2)), np.zeros((3, 1)), np.zeros(2), np.zeros((3, 2)),
-                         np.zeros(3, bool), np.zeros(3, bool))
+    with pytest.raises(ValueError, match=r"expected obs/next_obs \(2, 2\)"):
+        replay.add_batch(replay.init(4, 2, 1, streams=2), np.zeros((3, 2)), np.zeros((3, 1)), np.zeros(3),
+                         np.zeros((3, 2)), np.zeros(3, bool), np.zeros(3, bool))
 
 
 # --------------------------------------------------------------------------- normaliser
@@ -293,11 +329,13 @@ def test_ddpg_accepts_foreign_env_and_custom_noise_process():
     assert int(out_state.noise_state["n"]) == 24 % 5 == int(out_state.t)
     assert int(out_state.noise_state["last_t"]) == 3
     assert int(metrics["episodes"].sum()) == 4 and int(out_state.buffer.size) == 24
-    assert int(out_state.buffer.truncated.sum()) == 4 and not bool(out_state.buffer.terminated.any())
-    # the stored next_obs of a truncated step is the true final obs, not the reset obs
-    i = int(jnp.argmax(out_state.buffer.truncated))
+    flags = np.asarray(out_state.buffer.flags)
+    assert int(((flags & replay.TRUNCATED) != 0).sum()) == 4 and not ((flags & replay.TERMINATED) != 0).any()
+    # the next_obs of a truncated step is the true final obs, not the reset obs
+    i = int(np.argmax((flags & replay.TRUNCATED) != 0))
     assert i == 4 and float(out_state.buffer.obs[i + 1, 0]) == pytest.approx(0.3)  # next episode starts at 0.3
-    assert float(out_state.buffer.next_obs[i, 0]) != pytest.approx(0.3)
+    final = out_state.buffer.final_obs[0, int(out_state.buffer.final_slot[i])]
+    assert float(final[0]) != pytest.approx(0.3)
 
 
 def test_ddpg_noise_static_settings_come_from_the_env():
@@ -328,21 +366,58 @@ def test_ddpg_num_envs_steps_envs_together_in_order():
     n = cfg.total_steps
     assert int(state.env_steps) == n == int(state.buffer.size) and int(state.grad_steps) == 4 * cfg.train_steps
     assert np.all(np.isfinite(np.asarray(state.curve))) and m["episodes"].sum() == n // ENV.episode_length
-    b = replay.Transitions(*(np.asarray(getattr(state.buffer, f)[:n]).reshape((n // E, E) + getattr(
-        state.buffer, f).shape[1:]) for f in ("obs", "action", "reward", "next_obs", "terminated", "truncated")))
-    ended = b.terminated | b.truncated
+    buf = state.buffer
+    obs = np.asarray(buf.obs)[:n].reshape(n // E, E, -1)
+    flags = np.asarray(buf.flags)[:n].reshape(n // E, E)
+    ended = flags != 0
     assert ended[ENV.episode_length - 1].all() and ended.sum() == n // ENV.episode_length
-    cont = ~ended[:-1]
-    np.testing.assert_array_equal(b.next_obs[:-1][cont], b.obs[1:][cont])
-    np.testing.assert_array_equal(b.obs[ENV.episode_length], b.obs[0])  # the reset start
+    np.testing.assert_array_equal(obs[ENV.episode_length], obs[0])  # the reset start
+    pairs = _all_pairs(buf, 2000)
+    cont = ~(pairs["terminated"] | pairs["truncated"])
+    flat = obs.reshape(n, -1)
+    pairs_in_ring = {(tuple(flat[j]), tuple(flat[j + E])) for j in range(n - E)}  # an env's next obs: E slots on
+    assert cont.sum() > 1000
+    assert all((tuple(o), tuple(o2)) in pairs_in_ring for o, o2 in zip(pairs["obs"][cont], pairs["next_obs"][cont]))
+    b = replay.Transitions(obs=obs, action=np.asarray(buf.action)[:n].reshape(n // E, E, -1), reward=None, next_obs=None,
+                           terminated=None, truncated=None)
     assert np.abs(b.action[:, 0] - b.action[:, 1]).max() > 1e-3  # each env has its own noise
     np.testing.assert_allclose(np.asarray(state.obs_rms.mean), b.obs.reshape(n, 2).mean(0), rtol=1e-3, atol=1e-4)
-    with pytest.raises(ValueError, match="param_noise.*num_envs 2"):
-        ddpg.make_config("baselines", num_envs=2)
     with pytest.raises(ValueError, match="rollout_steps \\* num_envs"):
         ddpg.make_config("baselines", exploration="ou", num_envs=3, eval_every=1000, total_steps=2000)
     with pytest.raises(ValueError, match="num_envs"):
         ddpg.make_config("baselines", exploration="ou", num_envs=0)
+
+
+def test_ddpg_param_noise_with_several_envs_perturbs_each_env():
+    E = 2
+    cfg = ddpg.make_config("baselines", exploration="param_noise", **{**TINY_DDPG, "replay_capacity": 200,
+                                                                      "total_steps": 160, "eval_every": 80}, num_envs=E)
+    trainer = ddpg.make_train(cfg, ENV)
+    state = trainer.init(TINY_KEYS[0], _lane(TINY_PARAMS, 0), ddpg.make_hparams(cfg))
+    w0 = jax.tree.leaves(state.behaviour_actor)[0]
+    assert w0.shape[0] == E and float(jnp.abs(w0[0] - w0[1]).max()) > 0  # one perturbed actor per env
+    state, m = jax.jit(trainer.train_chunk, static_argnums=1)(state, cfg.n_cycles)
+    std = np.asarray(state.noise_state.stddev)
+    assert std.shape == (E,) and std[0] == std[1] and std[0] != pytest.approx(0.2)  # adapted together
+    assert np.all(np.isfinite(np.asarray(state.curve)))
+    summary = ddpg.exploration_summary(np.asarray(state.explore).sum(0), int(state.env_steps))
+    assert summary["noise_to_action"] > 0 and np.all(summary["abs_noise"] > 0)
+
+
+def test_ddpg_exploration_statistics_per_period():
+    """Gaussian sigma: the recorded noise has std sigma and mean |eps| sigma sqrt(2 / pi), per curve
+    period; a zero-noise lane records zero exploration."""
+    cfg = ddpg.make_config("baselines", exploration="gaussian", **{**TINY_DDPG, "replay_capacity": 400,
+                                                                   "total_steps": 400, "eval_every": 200})
+    trainer = ddpg.make_train(cfg, ENV)
+    hps = stack_params([ddpg.make_hparams(cfg, noise={"sigma": s}) for s in (0.3, 0.0)])
+    out = jax.jit(jax.vmap(lambda k, p, h: trainer.train_chunk(trainer.init(k, p, h), cfg.n_cycles)[0]))(
+        TINY_KEYS[:2], _lane(TINY_PARAMS, slice(0, 2)), hps)
+    assert out.explore.shape == (2, cfg.n_evals, len(ddpg.EXPLORE_STATS), 1)
+    per_period = ddpg.exploration_summary(np.asarray(out.explore), cfg.eval_every)
+    np.testing.assert_allclose(per_period["noise_std"][0], 0.3, rtol=0.12)
+    np.testing.assert_allclose(per_period["abs_noise"][0], 0.3 * np.sqrt(2 / np.pi), rtol=0.12)
+    assert np.all(per_period["abs_noise"][1] == 0) and np.all(per_period["noise_to_action"][1] == 0)
 
 
 def test_ddpg_presets_and_validation():

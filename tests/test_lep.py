@@ -246,6 +246,25 @@ def test_process_vmaps_over_lep_params_lanes():
         np.testing.assert_allclose(batched[i], jax.jit(run)(p), rtol=1e-5, atol=1e-6)
 
 
+def test_process_period_is_a_per_lane_value():
+    """Lanes of one program with other reset periods h (params.period) behave as processes made with
+    that h: LEPs of the h grid share a program."""
+    cfg = lep.LEPConfig(2, 1, 4, hidden=8)
+    noise = lep.make_lep_noise(cfg)
+    model = lep.init_model(jax.random.key(0), cfg)
+    obs = jax.random.normal(jax.random.key(1), (12, 2))
+    keys = jax.random.split(jax.random.key(2), 12)
+    run = lambda p: _drive(noise, p, obs, keys)  # noqa: E731
+    batched = jax.jit(jax.vmap(run))(stack_params([noise.make_params(model=model, period=h) for h in (3, 5)]))
+    for i, h in enumerate((3, 5)):
+        alone = lep.make_lep_noise(cfg, h=h)
+        want = jax.jit(lambda p: _drive(alone, p, obs, keys))(alone.make_params(model=model))
+        np.testing.assert_allclose(batched[i], want, rtol=1e-5, atol=1e-6)
+    assert int(noise.make_params(model=model).period) == 4
+    with pytest.raises(ValueError, match="period must be a positive int"):
+        noise.make_params(model=model, period=0)
+
+
 def test_model_env_mismatch_is_refused(tmp_path):
     wrong_act = lep.LEPConfig(obs_size=2, act_size=7, h=10, hidden=8)
     msg = "LEP model was trained for action size 7 but env 'pointmass' has action size 1"

@@ -68,6 +68,10 @@ from lepjax.optim import adam, add_l2, apply_updates, chain, is_weight
 from lepjax.pytree import pytree_dataclass
 
 WHO = "ddpg"
+EXPLORE_STATS = ("abs_noise", "noise", "noise_sq", "abs_action")
+"""Per action dimension, summed over every training env step in ``DDPGState.explore``: |eps|, eps,
+eps^2 of the exploration (for param_noise: the perturbed actor's action minus the actor's) and |mu(s)|
+of the policy (issue 14: tell "explores better" from "explores more")."""
 INITS = ("glorot", "fan_in")
 
 PRESETS = {
@@ -99,7 +103,8 @@ class DDPGConfig:
     ln_eps: float = BASELINES_LAYER_NORM_EPS
     critic_action_layer: int = 1  # critic layer whose input gets the action appended (0 = with the obs)
     batch_size: int = 64
-    replay_capacity: int = 1_000_000  # sized explicitly (Baselines Memory(limit=int(1e6)))
+    replay_capacity: int = 1_000_000  # sized explicitly (Baselines Memory(limit=int(1e6))); a multiple of num_envs
+    replay_dtype: str = "float32"  # storage of observations / actions in the ring (lepjax.replay): or "float16"
     rollout_steps: int = 100  # Baselines nb_rollout_steps (steps of all num_envs envs)
     num_envs: int = 1  # envs per lane stepped together (Baselines VecEnv nenvs; its default 1)
     train_steps: int = 50  # Baselines nb_train_steps
@@ -135,8 +140,10 @@ class DDPGConfig:
                 f"{WHO}: eval_every {self.eval_every} must be a multiple of rollout_steps * num_envs "
                 f"= {self.rollout_steps} * {self.num_envs}"
             )
-        if self.replay_capacity < self.num_envs:
-            raise ValueError(f"{WHO}: replay_capacity {self.replay_capacity} is smaller than num_envs {self.num_envs}")
+        if self.replay_capacity % self.num_envs:
+            raise ValueError(f"{WHO}: replay_capacity {self.replay_capacity} must be a multiple of num_envs {self.num_envs}")
+        if self.replay_dtype not in replay.DTYPES:
+            raise ValueError(f"{WHO}: replay_dtype must be one of {sorted(replay.DTYPES)}, got {self.replay_dtype!r}")
         if self.total_steps % self.eval_every:
             raise ValueError(
                 f"{WHO}: total_steps {self.total_steps} must be a multiple of eval_every {self.eval_every}"
@@ -152,11 +159,6 @@ class DDPGConfig:
         static = dict(self.noise_static) if not isinstance(self.noise_static, dict) else self.noise_static
         object.__setattr__(self, "noise_static", tuple(sorted(static.items())))
         common.positive_float(WHO, "obs_clip", self.obs_clip)
-        if self.num_envs > 1 and self.noise_name == "param_noise":
-            raise ValueError(
-                f"{WHO}: exploration 'param_noise' adapts one perturbed actor per lane and needs num_envs 1, "
-                f"got num_envs {self.num_envs}; use an action-noise process (gaussian, ou, pink, ...)"
-            )
 
     @property
     def noise_name(self) -> str:
@@ -266,6 +268,7 @@ class DDPGState:
     grad_steps: jax.Array  # int32
     episode_return: jax.Array  # return of the running training episode
     curve: jax.Array  # (n_evals,) float32, NaN until recorded
+    explore: jax.Array  # (n_evals, 4, act) per curve period, sums over its training env steps of EXPLORE_STATS
     env_params: Any
     hparams: DDPGHParams
 
@@ -400,18 +403,23 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         actor_opt, critic_opt = optimizers(hparams)
         obs, env_state = per_env(lambda k: train_env.reset(k, env_params))(env_keys(k_env))
         noise_state = per_env(lambda k: noise.init(k, hparams.noise))(env_keys(k_noise))
-        behaviour = param_noise.perturb_params(k_perturb, actor, noise_state.stddev) if use_param_noise else None
+        behaviour = None
+        if use_param_noise:  # each env acts with its own perturbed copy, drawn at its episode starts
+            behaviour = per_env(lambda k, ns: param_noise.perturb_params(k, actor, ns.stddev))(
+                env_keys(k_perturb), noise_state)
         env_shape = () if E == 1 else (E,)
         return DDPGState(
             actor=actor, critic=critic, target_actor=actor, target_critic=critic,
             actor_opt=actor_opt.init(actor), critic_opt=critic_opt.init(critic),
             obs_rms=normalize.init((obs_size,), normalize.DDPG_RMS_EPSILON),
-            buffer=replay.init(config.replay_capacity, obs_size, act_size),
+            buffer=replay.init(config.replay_capacity, obs_size, act_size, streams=E, dtype=config.replay_dtype,
+                               episode_length=int(getattr(env, "min_episode_length", env.episode_length))),
             env_state=env_state, obs=jnp.asarray(obs, jnp.float32), t=jnp.zeros(env_shape, jnp.int32),
             noise_state=noise_state, behaviour_actor=behaviour, key=key,
             env_steps=jnp.zeros((), jnp.int32), grad_steps=jnp.zeros((), jnp.int32),
             episode_return=jnp.zeros(env_shape, jnp.float32),
             curve=jnp.full((config.n_evals,), jnp.nan, jnp.float32),
+            explore=jnp.zeros((config.n_evals, len(EXPLORE_STATS), act_size), jnp.float32),
             env_params=env_params, hparams=hparams,
         )
 
@@ -426,7 +434,11 @@ def make_train(config: DDPGConfig, env) -> Trainer:
             # gets the raw observation; all others the agent's normalised, clipped one.
             noise_obs = obs if getattr(noise, "obs_input", "normalized") == "raw" else obs_n
             eps, noise_state = noise.sample(k_noise, noise_state, noise_obs, t, hp.noise)
-            action = jnp.clip(actor_apply(config, actor, obs_n) + eps, -1.0, 1.0)
+            mu = actor_apply(config, actor, obs_n)
+            action = jnp.clip(mu + eps, -1.0, 1.0)
+            if use_param_noise:  # for the statistics: the perturbed actor's departure from the actor
+                mu_actor = actor_apply(config, s.actor, obs_n)
+                eps, mu = eps + mu - mu_actor, mu_actor
             obs2, env_state, reward, done, info = train_env.step(k_env, env_state, action, s.env_params)
             terminated, truncated = common.env_flags(done, info)
             noise_state = common.tree_where(done, noise.reset(k_reset, noise_state, hp.noise), noise_state)
@@ -437,9 +449,10 @@ def make_train(config: DDPGConfig, env) -> Trainer:
             transition = (obs, action, reward, info["terminal_obs"], terminated, truncated)
             carry = (env_state, jnp.asarray(obs2, jnp.float32), jnp.where(done, 0, t + 1), noise_state, behaviour,
                      jnp.where(done, 0.0, ep_ret))
-            return transition, carry, (jnp.where(done, ep_ret, 0.0), done)
+            stats = jnp.stack([jnp.abs(eps), eps, jnp.square(eps), jnp.abs(mu)])
+            return transition, carry, (jnp.where(done, ep_ret, 0.0), done, stats)
 
-        transition, carry, out = per_env(one_env)(
+        transition, carry, (ep_returns, dones, stats) = per_env(one_env)(
             env_keys(k_noise), env_keys(k_env), env_keys(k_reset), env_keys(k_perturb), s.env_state, s.obs, s.t,
             s.noise_state, s.behaviour_actor, s.episode_return)
         if E == 1:
@@ -453,8 +466,10 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         s = s.replace(
             obs_rms=obs_rms, buffer=buffer, env_state=env_state, obs=obs, t=t, noise_state=noise_state,
             behaviour_actor=behaviour, key=key, env_steps=s.env_steps + E, episode_return=ep_ret,
+            explore=s.explore.at[jnp.minimum(s.env_steps // config.eval_every, config.n_evals - 1)].add(
+                stats if E == 1 else jnp.sum(stats, axis=0)),
         )
-        return s, out
+        return s, (ep_returns, dones)
 
     def train_step(s: DDPGState, _):
         hp = s.hparams
@@ -463,7 +478,8 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         if use_param_noise:
             ab = replay.sample(k_adapt_batch, s.buffer, config.batch_size)
             o = norm(s.obs_rms, ab.obs)
-            adaptive = param_noise.perturb_params(k_adapt, s.actor, noise_state.stddev)
+            stddev = noise_state.stddev if E == 1 else noise_state.stddev[0]  # the envs' stddevs adapt together
+            adaptive = param_noise.perturb_params(k_adapt, s.actor, stddev)
             dist = param_noise.action_distance(actor_apply(config, s.actor, o), actor_apply(config, adaptive, o))
             due = (s.grad_steps % config.param_noise_interval == 0) & (s.buffer.size >= config.batch_size)
             noise_state = common.tree_where(due, param_noise.adapt(noise_state, dist, hp.noise), noise_state)
@@ -540,6 +556,20 @@ def make_train(config: DDPGConfig, env) -> Trainer:
                    train, act)
 
 
+def exploration_summary(explore, steps) -> dict:
+    """Means over training steps from sums of ``EXPLORE_STATS`` (``DDPGState.explore`` summed over
+    the periods wanted: (..., 4, act)) and the number of env steps they cover, ``steps`` (...):
+    ``abs_noise`` mean |eps| and ``noise_std`` std of eps per action dimension (..., act), and
+    ``noise_to_action`` = mean |eps| / mean |mu(s)| over all dimensions (...). Numpy in, numpy out."""
+    import numpy as np  # noqa: PLC0415  (host-side summary)
+
+    e = np.asarray(explore, np.float64)
+    n = np.maximum(np.asarray(steps, np.float64), 1.0)[..., None]
+    abs_noise, mean, sq, abs_act = (e[..., i, :] / n for i in range(len(EXPLORE_STATS)))
+    return {"abs_noise": abs_noise, "noise_std": np.sqrt(np.maximum(sq - mean**2, 0.0)),
+            "noise_to_action": abs_noise.mean(-1) / np.maximum(abs_act.mean(-1), 1e-12)}
+
+
 def params_of(state: DDPGState) -> DDPGParams:
     """The acting params of a (chunked-training) state."""
     return DDPGParams(state.actor, state.critic, state.obs_rms)
@@ -547,4 +577,5 @@ def params_of(state: DDPGState) -> DDPGParams:
 
 __all__ = ["DDPGConfig", "DDPGHParams", "DDPGParams", "DDPGState", "TrainOutput", "Trainer", "PRESETS",
            "PRESET_NAMES", "make_config", "make_hparams", "make_train", "check_hparams", "params_of",
+           "exploration_summary", "EXPLORE_STATS",
            "actor_init", "actor_apply", "critic_init", "critic_apply"]

@@ -8,7 +8,9 @@ eps = scale * (mu + sigma * N(0, I)). ``reset`` (episode start) zeroes the carry
 after a reset the two coincide. ``scale`` defaults to 1: the paper adds raw LEP samples to the actor.
 
 params (``LEPNoiseParams``): ``model`` = the LEP params pytree (``lepjax.lep.model``; arrays, so lanes
-can be vmapped / stacked with ``stack_params``) and ``scale`` () or (action_size,). state
+can be vmapped / stacked with ``stack_params``), ``scale`` () or (action_size,) and ``period`` () int32,
+the reset period h (default the process' ``h``). Since h is a per-lane value, LEPs trained on windows
+of different h (same sizes) run as lanes of one program, each with its own model and h. state
 (``LEPNoiseState``): the LSTM carry (h, c).
 
 Observations: the LEP normalises its input with the mean/std of *its* training data, so ``obs`` must be
@@ -17,6 +19,7 @@ agent must pass raw observations to it (see the DDPG note in ``lepjax/lep/__init
 """
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from lepjax.exploration.base import NoiseProcess, as_param, keyword_checked
 from lepjax.lep.model import LEPConfig, check_params, sample_step, zero_carry
@@ -35,10 +38,12 @@ class LEPNoiseProcess(NoiseProcess):
 
 @pytree_dataclass
 class LEPNoiseParams:
-    """model: LEP params (``lepjax.lep.model.init_model`` structure); scale: () or (act,) float32 >= 0."""
+    """model: LEP params (``lepjax.lep.model.init_model`` structure); scale: () or (act,) float32 >= 0;
+    period: () int32 >= 1, steps between LSTM resets (h)."""
 
     model: dict
     scale: jax.Array
+    period: jax.Array
 
 
 @pytree_dataclass
@@ -55,12 +60,12 @@ def make_lep_noise(model_config: LEPConfig, h: int = None) -> LEPNoiseProcess:
     if not isinstance(model_config, LEPConfig):
         raise ValueError(f"make_lep_noise: model_config must be an LEPConfig, got {type(model_config).__name__}")
     config = model_config
-    period = config.h if h is None else h
-    if isinstance(period, bool) or not isinstance(period, int) or period < 1:
+    period_default = config.h if h is None else h
+    if isinstance(period_default, bool) or not isinstance(period_default, int) or period_default < 1:
         raise ValueError(f"make_lep_noise: h must be a positive int, got {h!r}")
     act, obs_size = config.act_size, config.obs_size
 
-    def make_params(model=None, scale=1.0) -> LEPNoiseParams:
+    def make_params(model=None, scale=1.0, period=None) -> LEPNoiseParams:
         if model is None:
             raise ValueError("lep: make_params needs model= (LEP params, e.g. load_lep(path).params or train_lep's)")
         if hasattr(model, "params") and hasattr(model, "config"):  # an LEPModel
@@ -71,7 +76,11 @@ def make_lep_noise(model_config: LEPConfig, h: int = None) -> LEPNoiseProcess:
         scale = as_param("lep scale", scale, low=0.0)
         if jnp.shape(scale) not in ((), (act,)):
             raise ValueError(f"lep: scale must have shape () or ({act},), got {jnp.shape(scale)}")
-        return LEPNoiseParams(model=jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), model), scale=scale)
+        period_v = period_default if period is None else period
+        if isinstance(period_v, bool) or not isinstance(period_v, (int, np.integer)) or period_v < 1:
+            raise ValueError(f"lep: period must be a positive int, got {period!r}")
+        return LEPNoiseParams(model=jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), model), scale=scale,
+                              period=jnp.asarray(period_v, jnp.int32))
 
     def _zero():
         hh, cc = zero_carry(config)
@@ -89,7 +98,7 @@ def make_lep_noise(model_config: LEPConfig, h: int = None) -> LEPNoiseProcess:
             raise ValueError(
                 f"lep: obs must have shape ({obs_size},) (the LEP's observation size, one step), got {jnp.shape(obs)}"
             )
-        fresh = (jnp.asarray(t) % period) == 0
+        fresh = (jnp.asarray(t) % params.period) == 0
         carry = jax.tree.map(lambda x: jnp.where(fresh, jnp.zeros_like(x), x), (state.h, state.c))
         eps, (hh, cc) = sample_step(config, params.model, carry, obs, key)
         return params.scale * eps, LEPNoiseState(hh, cc)
