@@ -1,0 +1,321 @@
+"""A campaign: an experiment (``CampaignConfig``) cut into units that each fit one short GPU command.
+
+  cfg = configs.preset("paper")
+  for u in campaign.plan(cfg): print(u.name, u.deps, len(u.lanes), u.est_s)
+  campaign.status("experiments/results/paper", cfg)     # done / pending / running / failed, per unit
+  campaign.run("experiments/results/paper", cfg, budget_s=540)   # the pending units whose inputs exist
+
+The plan (``plan``). Everything that can start at the same time trains in one program, across
+figures, in the fewest dependent stages:
+
+  noise       DDPG with action noise (Gaussian, OU: the paper's) on every figure's instances
+  ppo         PPO on every figure's instances and on the pipeline's task-1 instances
+  lep1        the pipeline's PPO policies -> trajectories -> LEP1, one per h             (after ppo)
+  lep1_ddpg   DDPG + LEP1 on figs 3-5 and on the pipeline's task-2 / task-3 instances    (after lep1)
+  lep2        the pipeline's DDPG + LEP1 policies -> trajectories -> LEP2, one per h     (after lep1_ddpg)
+  lep2_ddpg   DDPG + LEP2 on fig 6                                                       (after lep2)
+
+These hold the *base* lanes: seed 0 of the paper's methods, and the pipeline. Other seeds and the
+methods beyond the paper go to units of their own (``more_noise``, ``param_noise``, ``more_ppo``,
+``more_lep``, ``lillicrap_noise``, ``lillicrap_lep``), so ``paper3``'s plan contains ``paper``'s units
+unchanged and a results folder holds both. A pool of lanes bigger than a unit may be (memory:
+``unit_memory_gib``; time: ``configs.UNIT_MINUTES`` by ``estimate_s``; or ``unit_lanes``) is cut into
+equal units ``name.0``, ``name.1``, ...
+
+The results folder: ``units/<name>/`` (one per finished unit: ``record.json`` with its digest, inputs,
+timings, device and commit, plus its small outputs), ``claims/`` (the units being run, one worker
+each), ``failed/<name>.json`` (the last failure), ``campaign.json`` (the configs seen). A unit whose
+folder exists is done; one whose digest differs from the plan's was made with another config, and
+the campaign refuses to mix them.
+"""
+import dataclasses
+import time
+import traceback
+from pathlib import Path
+
+import jax
+
+from lepjax import replay
+from lepjax.experiments import configs as K
+from lepjax.experiments import lanes as LN
+from lepjax.experiments import units as U
+from lepjax.runtime import claims, records
+from lepjax.runtime.programs import CPU_FAST_COMPILE, Registry
+
+FORMAT = "lepjax.experiments.campaign/1"
+
+# ---- the cost model behind ``estimate_s`` (GPU seconds on one H100; BENCHMARKS.md "The campaign")
+GPU_COST = {
+    "env_floor_s": 1.7e-3,  # one control step of a small batch (H200 probe, shipped physics, B = 32)
+    "env_rate": 3.6e6,  # control steps/s of a large batch (H100, force:contact, B = 16 384)
+    "grad_s": 1.5e-3,  # one DDPG gradient step of a few hundred lanes (H100: 3.4 ms per env + grad step at B = 2 400)
+    "ppo_grad_s": 1.0e-3,  # one PPO minibatch step (ours, not measured)
+    "lstm_factor": 1.15,  # DDPG + LEP against DDPG per env step (CPU: 12-13 %, bench_train)
+    "lep_step_s_per_h": 6e-5,  # LEP training: seconds per gradient step and window step (ours, not measured)
+    "compile_s": 90.0,  # lowering + compiling a unit's programs (H100: 93 s for DDPG's three)
+}
+
+
+def _bytes_per_lane(config: K.CampaignConfig, steps: int) -> float:
+    """The train state of one DDPG lane, dominated by its replay ring (``lepjax.replay``)."""
+    cap = config.replay_capacity(steps)
+    per = replay.bytes_per_transition(17, 7, config.replay_dtype)
+    final = cap // 300 * 17 * (2 if config.replay_dtype == "float16" else 4)
+    return cap * per + final + 4 * 2**20  # + networks, optimisers, env states (ours: a few MiB)
+
+
+def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, steps: int) -> float:
+    """Estimated seconds of a unit on one H100, compilation included (``GPU_COST``)."""
+    g = GPU_COST
+    if kind == "lep":
+        hs = config.lep_hs()
+        return g["compile_s"] * len(hs) / 2 + sum(config.lep_steps * h * g["lep_step_s_per_h"] for h in hs)
+    E = config.ppo_num_envs if program == "ppo" else config.ddpg_num_envs
+    t_env = lambda b: max(g["env_floor_s"], b / g["env_rate"])  # noqa: E731
+    n_env = steps / E
+    evals = (steps / config.eval_every) * 500 * t_env(n_lanes * config.eval_episodes)
+    if program == "ppo":
+        updates = steps / (config.ppo_n_steps * E)
+        grad = updates * config.ppo_epochs * config.ppo_minibatches * g["ppo_grad_s"]
+        return g["compile_s"] + n_env * t_env(n_lanes * E) + grad + evals
+    grad = steps / (100 * E) * config.ddpg_train_steps * g["grad_s"]
+    env = n_env * t_env(n_lanes * E) * (g["lstm_factor"] if program == "lep" else 1.0)
+    return g["compile_s"] + env + grad + evals
+
+
+def max_lanes(config: K.CampaignConfig, program: str, steps: int) -> int:
+    """Most lanes one train unit may hold: memory (DDPG), the time budget, and ``unit_lanes``."""
+    cap = config.unit_lanes or 1 << 30
+    if program != "ppo":
+        cap = min(cap, int(config.unit_memory_gib * 2**30 // _bytes_per_lane(config, steps)))
+    lo, hi = 1, max(cap, 1)
+    while lo < hi:  # the most lanes within UNIT_MINUTES (estimate_s grows with the lanes)
+        mid = (lo + hi + 1) // 2
+        if estimate_s(config, "train", program, mid, steps) <= K.UNIT_MINUTES * 60:
+            lo = mid
+        else:
+            hi = mid - 1
+    return max(lo, 1)
+
+
+def _pack(config, name, program, lanes, deps) -> list:
+    """``lanes`` as units of at most ``max_lanes`` each, equal in size, grouped by steps and preset."""
+    groups = {}
+    for ln in lanes:
+        groups.setdefault((LN.steps_of(config, ln), ln.agent), []).append(ln)
+    out = []
+    for (steps, _), pool in groups.items():
+        k = -(-len(pool) // max_lanes(config, program, steps))
+        size = -(-len(pool) // k)
+        for j in range(k):
+            part = tuple(pool[j * size:(j + 1) * size])
+            nm = name if k == 1 and len(groups) == 1 else f"{name}.{len(out)}"
+            out.append(U.Unit(nm, "train", program, part, tuple(deps),
+                              estimate_s(config, "train", program, len(part), steps)))
+    return out
+
+
+def _prefix(config: K.CampaignConfig) -> str:
+    """Unit names of a campaign over some figures only carry them (``fig3-noise``), so campaigns over
+    other figure sets can share a results folder."""
+    return "" if config.figures == K.FIGS else "-".join(config.figures) + "-"
+
+
+def plan(config: K.CampaignConfig) -> list:
+    """The units of ``config``, in an order that runs each after its inputs, with digests set."""
+    base = lambda ln: ln.seed == 0 and ln.agent == "baselines" and ln.method in LN.PAPER_METHODS  # noqa: E731
+    fig = LN.figure_lanes(config)
+    pipe = LN.pipeline_lanes(config)
+    p = _prefix(config)
+    pick = lambda pred: [ln for ln in fig if pred(ln)]  # noqa: E731
+    is_noise = lambda ln: ln.method in LN.FAMILIES and ln.method != "param_noise"  # noqa: E731
+    units = []
+    units += _pack(config, p + "noise", "noise", pick(lambda ln: base(ln) and is_noise(ln)), ())
+    units += _pack(config, p + "ppo", "ppo", pick(lambda ln: base(ln) and ln.method == "ppo")
+                   + [ln for ln in pipe if ln.method == "ppo"], ())
+    ppo_units = [u.name for u in units if u.program == "ppo" and any(ln.is_pipeline for ln in u.lanes)]
+    if LN.needs_lep1(config):
+        units.append(U.Unit(p + "lep1", "lep", "lep1", (), tuple(ppo_units), estimate_s(config, "lep", "lep1", 0, 0)))
+    lep1_lanes = [ln for ln in pipe if ln.method == "lep"] + pick(lambda ln: base(ln) and ln.lep == "lep1")
+    units += _pack(config, p + "lep1_ddpg", "lep", lep1_lanes, (p + "lep1",))
+    lep1_ddpg = [u.name for u in units if u.program == "lep" and any(ln.is_pipeline for ln in u.lanes)]
+    if LN.needs_lep2(config):
+        units.append(U.Unit(p + "lep2", "lep", "lep2", (), tuple(lep1_ddpg), estimate_s(config, "lep", "lep2", 0, 0)))
+    units += _pack(config, p + "lep2_ddpg", "lep", pick(lambda ln: base(ln) and ln.lep == "lep2"), (p + "lep2",))
+    # beyond the base lanes: other seeds, the methods beyond the paper, the Lillicrap preset
+    extra = lambda ln: not base(ln)  # noqa: E731
+    units += _pack(config, p + "more_noise", "noise", pick(lambda ln: extra(ln) and is_noise(ln) and ln.agent == "baselines"), ())
+    units += _pack(config, p + "param_noise", "param_noise", pick(lambda ln: ln.method == "param_noise"), ())
+    units += _pack(config, p + "more_ppo", "ppo", pick(lambda ln: extra(ln) and ln.method == "ppo"), ())
+    lep_deps = tuple(u.name for u in units if u.kind == "lep")
+    units += _pack(config, p + "more_lep", "lep", pick(lambda ln: extra(ln) and ln.method == "lep" and ln.agent == "baselines"),
+                   lep_deps)
+    units += _pack(config, p + "lillicrap_noise", "noise", pick(lambda ln: ln.agent == "lillicrap" and is_noise(ln)), ())
+    units += _pack(config, p + "lillicrap_lep", "lep", pick(lambda ln: ln.agent == "lillicrap" and ln.method == "lep"),
+                   lep_deps)
+    units = [u for u in units if u.kind == "lep" or u.lanes]
+    digests = {}
+    out = []
+    for u in units:
+        deps = tuple(d for d in u.deps if d in {x.name for x in units})
+        u = dataclasses.replace(u, deps=deps)
+        digests[u.name] = U.digest(config, u, digests)
+        out.append(dataclasses.replace(u, digest=digests[u.name]))
+    return out
+
+
+# --------------------------------------------------------------------------- the results folder
+
+def _paths(results):
+    r = Path(results)
+    return r / "units", r / "claims", r / "failed"
+
+
+def check_folder(results, config: K.CampaignConfig, units=None) -> None:
+    """ValueError if a finished unit in ``results`` was made with another config than the plan's."""
+    units_root, _, _ = _paths(results)
+    for u in units if units is not None else plan(config):
+        if records.is_done(units_root, u.name):
+            rec = records.read_record(units_root, u.name)
+            if rec.get("digest") != u.digest:
+                raise ValueError(
+                    f"campaign: {units_root / u.name} was made with another config (digest {rec.get('digest')}, "
+                    f"this plan's {u.digest}); use another results folder, or delete that unit to redo it")
+
+
+def _note_config(results, config) -> None:
+    path = Path(results) / "campaign.json"
+    doc = records.read_json(path, "campaign record") if path.exists() else {"format": FORMAT, "configs": {}}
+    doc["configs"][config.preset] = config.to_dict()
+    records.write_json(path, doc)
+
+
+def status(results, config: K.CampaignConfig) -> list:
+    """One row per planned unit: name, kind, program, lanes, deps, est_s, state ("done", "running",
+    "ready", "waiting" for its inputs, "failed" last time and ready again), and the record's wall time."""
+    units = plan(config)
+    units_root, claims_dir, failed_dir = _paths(results)
+    live = claims.active(claims_dir)
+    done = {u.name for u in units if records.is_done(units_root, u.name)}
+    rows = []
+    for u in units:
+        row = {"name": u.name, "kind": u.kind, "program": u.program, "lanes": len(u.lanes), "deps": list(u.deps),
+               "est_s": u.est_s, "digest": u.digest}
+        if u.name in done:
+            rec = records.read_record(units_root, u.name)
+            row.update(state="done" if rec.get("digest") == u.digest else "other config", wall_s=rec.get("wall_s"),
+                       device=rec.get("device"), git_commit=rec.get("git_commit"))
+        elif u.name in live:
+            row.update(state="running", worker=live[u.name]["worker"])
+        elif all(d in done for d in u.deps):
+            row["state"] = "failed" if (failed_dir / f"{u.name}.json").exists() else "ready"
+        else:
+            row["state"] = "waiting"
+        rows.append(row)
+    return rows
+
+
+def status_table(rows) -> str:
+    lines = ["| unit | kind | lanes | after | est. H100 min | state | wall s | device |",
+             "|---|---|---:|---|---:|---|---:|---|"]
+    for r in rows:
+        wall = f"{r['wall_s']:.0f}" if r.get("wall_s") else ""
+        lines.append(f"| {r['name']} | {r['kind']}:{r['program']} | {r['lanes'] or ''} | {', '.join(r['deps'])} | "
+                     f"{r['est_s'] / 60:.1f} | {r['state']} | {wall} | {r.get('device', '')} |")
+    done = sum(r["state"] == "done" for r in rows)
+    total = sum(r["est_s"] for r in rows) / 60
+    return "\n".join(lines) + f"\n\n{done} of {len(rows)} units done; estimated {total:.0f} H100 minutes in all\n"
+
+
+def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: str = None, only=None,
+        max_units: int = None, progress=None, verbose: bool = True, stop_on_error: bool = True) -> dict:
+    """Run the ready units of ``config`` in plan order, each claimed by this worker (other workers
+    sharing ``results`` skip it), until none is ready or the next one's estimate exceeds what is left
+    of ``budget_s`` (None: no budget). ``only``: unit names to restrict to. The next ready train unit
+    is compiled in the background while one runs. Returns {"ran": [...], "skipped_budget": [...],
+    "failed": [...], "done": bool (every unit of the plan is done)}."""
+    t_start = time.time()
+    worker = worker or claims.worker_id()
+    units = plan(config)
+    by_name = {u.name: u for u in units}
+    units_root, claims_dir, failed_dir = _paths(results)
+    check_folder(results, config, units)
+    Path(results).mkdir(parents=True, exist_ok=True)
+    _note_config(results, config)
+    opts = CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None
+    registry = Registry(opts)
+    prepared = {}
+    ran, skipped, failed = [], [], []
+    wanted = [u for u in units if only is None or u.name in set(only)]
+
+    def ready(u):
+        return not records.is_done(units_root, u.name) and all(records.is_done(units_root, d) for d in u.deps)
+
+    def left():
+        return None if budget_s is None else budget_s - (time.time() - t_start)
+
+    def prepare_ahead():
+        """Set up and compile, in the background, the next ready train unit that no one holds."""
+        live = claims.active(claims_dir)
+        for u in wanted:
+            if u.kind == "train" and u.name not in prepared and u.name not in live and ready(u):
+                try:
+                    prepared[u.name] = U.prepare_train(config, u, units_root)
+                except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
+                    return
+                if prepared[u.name].init.n_devices == 1:
+                    registry.precompile(prepared[u.name].lower_specs())
+                return
+
+    while True:
+        todo = [u for u in wanted if ready(u) and u.name not in failed and u.name not in ran]
+        if not todo or (max_units is not None and len(ran) >= max_units):
+            break
+        u = todo[0]
+        if left() is not None and u.est_s > left():
+            skipped += [x.name for x in todo if x.est_s > left()]
+            fits = [x for x in todo if x.est_s <= left()]
+            if not fits:
+                break
+            u = fits[0]
+        held = claims.claim(claims_dir, u.name, worker)
+        if held is None:  # another worker runs it
+            wanted = [x for x in wanted if x.name != u.name]
+            continue
+        with held:
+            if records.is_done(units_root, u.name):  # finished while we looked
+                continue
+            records.clean_unit(units_root, u.name)
+            if verbose:
+                print(f"[campaign] {u.name}: {u.kind}:{u.program}, {len(u.lanes)} lanes (est. {u.est_s / 60:.1f} H100 min)",
+                      flush=True)
+            try:
+                tp = prepared.get(u.name) or (U.prepare_train(config, u, units_root) if u.kind == "train" else None)
+                if tp is not None and tp.init.n_devices == 1:
+                    registry.precompile(tp.lower_specs())
+                prepare_ahead()
+                rec = U.run(config, u, units_root, sources=[by_name[d] for d in u.deps if by_name[d].kind == "train"],
+                            registry=registry, progress=progress, prepared=tp, verbose=False)
+                (failed_dir / f"{u.name}.json").unlink(missing_ok=True)
+                ran.append(u.name)
+                if verbose:
+                    print(f"[campaign] {u.name}: done in {rec['wall_s']:.0f} s", flush=True)
+            except KeyboardInterrupt:
+                raise
+            except Exception as e:  # noqa: BLE001  (recorded; the next call retries it)
+                failed.append(u.name)
+                records.write_json(failed_dir / f"{u.name}.json", {
+                    "unit": u.name, "worker": worker, "time": time.time(), "error": f"{type(e).__name__}: {e}",
+                    "traceback": traceback.format_exc()})
+                if verbose:
+                    print(f"[campaign] {u.name}: FAILED ({type(e).__name__}: {e})", flush=True)
+                if stop_on_error:
+                    raise
+            finally:
+                prepared.pop(u.name, None)
+    all_done = all(records.is_done(units_root, u.name) for u in units)
+    return {"ran": ran, "skipped_budget": sorted(set(skipped)), "failed": failed, "done": all_done,
+            "seconds": time.time() - t_start}
+
+
+__all__ = ["plan", "status", "status_table", "run", "check_folder", "estimate_s", "max_lanes", "GPU_COST"]

@@ -1,0 +1,275 @@
+"""Every experiment preset of figures 3-7 and the continuous-learning pipeline, in one dataclass.
+
+``CampaignConfig`` is one whole experiment: the figures (tasks 1-4, their instances and seeds, the
+method grids), the agents' settings shared by every lane, and the continuous-learning pipeline that
+makes the LEPs (PPO on task-1 instances -> LEP1 -> DDPG + LEP1 on task-2 and task-3 instances ->
+LEP2). ``lepjax.experiments.campaign.plan`` cuts it into units.
+
+  cfg = configs.preset("paper")                    # the paper's protocol (a GPU)
+  cfg = configs.preset("quick", seeds=2)           # any field as an override
+  cfg = configs.with_overrides(cfg, ["seeds=3", "gaussian=0.1,0.2"])   # the CLI's --set
+
+Presets (``PRESETS``):
+  tiny    CPU test: one instance per figure, a few hundred steps, a 16-unit LEP (nothing learns).
+  quick   CPU, minutes: 2 instances per figure, short runs, the data flow end to end.
+  paper   the paper's protocol: one run per task instance (6 / 6 / 18 / 50 instances), DDPG with
+          Gaussian and OU noise over the sigma grid, DDPG + LEP over the h grid, PPO; 100 pipeline
+          policies per task.
+  paper3  our stronger protocol: paper + 3 seeds per instance, pink noise, parameter noise and gSDE
+          (beyond the paper), and a sensitivity row with the ``lillicrap`` DDPG preset.
+
+Numbers the paper gives: the instance counts, the 100 pipeline policies, the method families. Every
+other value is ours and is defined (with its reason) in this module. ``paper`` and ``paper3`` step 16
+envs per lane with 200 gradient steps per cycle of 1 600 transitions (a gradient step per 8
+transitions; Baselines: 50 per 100, i.e. one per 2) and store the replay in float16: the GPU budget
+of issue 14 (BENCHMARKS.md, "The campaign").
+"""
+import dataclasses
+import math
+
+import numpy as np
+
+FIGS = ("fig3", "fig4", "fig5", "fig6")
+"""Figures with runs of their own; fig7 pools fig6's runs over every parametrization."""
+FIG_TASK = {"fig3": "reach", "fig4": "force", "fig5": "circle", "fig6": "circle_force", "fig7": "circle_force"}
+FIG_LEP = {"fig3": "lep1", "fig4": "lep1", "fig5": "lep1", "fig6": "lep2", "fig7": "lep2"}
+FIG_SALT = {"fig3": 3, "fig4": 4, "fig5": 5, "fig6": 6}  # figure lanes: instance keys and lane keys
+PIPE_SALT = {"reach": 11, "force": 12, "circle": 13}  # pipeline lanes: the same, another salt per task
+SIGMA_GRID = (0.05, 0.1, 0.2, 0.3, 0.5)  # SPEC section 6: Gaussian, OU (and pink, gSDE, param noise)
+H_GRID = (10, 25, 50, 100)  # SPEC section 6: LEP window lengths (suggested)
+PAPER_FIG_INSTANCES = (6, 6, 18, 50)  # paper Figs. 3-6
+PAPER_PIPE_INSTANCES = 100  # paper Sec. V-A, V-C: "100 policies" per task
+PAPER_STEPS = 1_024_000
+"""Env steps per lane, every method and the pipeline (ours: the paper gives none; Baselines' 1e6,
+rounded to 20 curve points of 51 200)."""
+PAPER_EVAL_EVERY = 51_200  # env steps between curve points (ours; shared by DDPG and PPO)
+PAPER_EVAL_EPISODES = 10  # noise-free episodes per curve point (ours)
+PAPER_NUM_ENVS = 16
+"""Envs per lane on the GPU (ours): 1 M transitions take 64 k sequential steps instead of 1 M."""
+PAPER_DDPG_TRAIN_STEPS = 200  # gradient steps per DDPG cycle of 100 x 16 transitions (ours: 1 per 8)
+PAPER_PPO_N_STEPS = 128  # PPO steps per env per update: 128 x 16 = Baselines' 2048 per update
+PAPER_ROLLOUT_EPISODES = 10  # noise-free episodes per counted policy for the LEP data (ours)
+PAPER_MIN_POLICIES = 10  # fewest solved policies per task to train an LEP on (ours)
+PAPER_LEP_H = 25  # the pipeline's own LEP window (ours: the middle of the h grid)
+PAPER_LEP_HIDDEN = 128  # LSTM units (ours, lepjax.lep.model.DEFAULT_HIDDEN)
+PAPER_LEP_STEPS = 20_000  # LEP gradient steps (ours)
+LILLICRAP_OU_SIGMA = 0.2  # Lillicrap et al. 2016 Sec. 7: OU theta 0.15, sigma 0.2 (the sensitivity row)
+UNIT_MEMORY_GIB = 60.0
+"""Train state per unit program (ours): an 80 GB H100 leaves about 79 GiB to XLA, and the rest is
+for temporaries and the evaluation."""
+UNIT_MINUTES = 8.0
+"""Estimated GPU minutes a unit may take, compilation included (ours: a command may run 10 min)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignConfig:
+    """One experiment. Tuples of grids may be empty (the family is not run). ``instances`` gives the
+    evaluation instances per figure, in ``FIGS`` order; ``figures`` which figures run at all."""
+
+    preset: str = "custom"
+    figures: tuple = FIGS
+    instances: tuple = PAPER_FIG_INSTANCES
+    seeds: int = 1
+    total_steps: int = PAPER_STEPS
+    eval_every: int = PAPER_EVAL_EVERY
+    eval_episodes: int = PAPER_EVAL_EPISODES
+    # method grids (figure lanes)
+    gaussian: tuple = SIGMA_GRID
+    ou: tuple = SIGMA_GRID
+    pink: tuple = ()
+    gsde: tuple = ()
+    param_noise: tuple = ()
+    lep_h: tuple = H_GRID
+    ppo: bool = True
+    lillicrap: bool = False
+    # agents (every lane)
+    ddpg_num_envs: int = PAPER_NUM_ENVS
+    ddpg_train_steps: int = PAPER_DDPG_TRAIN_STEPS
+    ddpg_batch_size: int = 64
+    ddpg_replay: int = 1_000_000
+    replay_dtype: str = "float16"
+    ppo_num_envs: int = PAPER_NUM_ENVS
+    ppo_n_steps: int = PAPER_PPO_N_STEPS
+    ppo_minibatches: int = 32
+    ppo_epochs: int = 10
+    lep_scale: float = 1.0  # the paper adds raw LEP samples
+    # continuous-learning pipeline
+    pipe_instances: int = PAPER_PIPE_INSTANCES
+    pipe_steps: int = PAPER_STEPS
+    rollout_episodes: int = PAPER_ROLLOUT_EPISODES
+    solved_only: bool = True
+    min_policies: int = PAPER_MIN_POLICIES
+    fallback_unsolved: bool = False
+    pipe_lep_h: int = PAPER_LEP_H
+    lep_hidden: int = PAPER_LEP_HIDDEN
+    lep_steps: int = PAPER_LEP_STEPS
+    lep_eval_every: int = 500
+    lep_batch: int = 64
+    lep_lr: float = 1e-3
+    lep_val_frac: float = 0.1
+    lep_val_windows: int = 1024
+    # seeds (lane keys fold in the figure / task salt, the instance and the seed index: a lane's key
+    # does not depend on how many instances, seeds or methods there are)
+    seed: int = 0
+    instance_seed: int = 1000
+    pipe_instance_seed: int = 0
+    # units
+    unit_memory_gib: float = UNIT_MEMORY_GIB
+    unit_lanes: int = 0  # most lanes per train unit (0: the memory and time budgets decide)
+    chunk_evals: int = 1  # curve points per jitted chunk (progress granularity)
+    cpu_fast_compile: bool = False  # XLA:CPU optimisation level 0 (test-size runs compile 2x faster)
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.type in (int, "int"):
+                if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                    raise ValueError(f"config: {f.name} must be an int, got {v!r}")
+                low = 0 if f.name in ("seed", "instance_seed", "pipe_instance_seed", "unit_lanes") else 1
+                if v < low:
+                    raise ValueError(f"config: {f.name} must be >= {low}, got {v!r}")
+                object.__setattr__(self, f.name, int(v))
+            elif f.type in (float, "float"):
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                    raise ValueError(f"config: {f.name} must be a finite number > 0, got {v!r}")
+                object.__setattr__(self, f.name, float(v))
+            elif f.type in (bool, "bool") and not isinstance(v, bool):
+                raise ValueError(f"config: {f.name} must be true or false, got {v!r}")
+        figs = tuple(self.figures)
+        bad = [f for f in figs if f not in FIGS]
+        if bad or not figs or len(set(figs)) != len(figs):
+            raise ValueError(f"config: figures must be distinct names out of {list(FIGS)}, got {list(figs)}")
+        object.__setattr__(self, "figures", tuple(f for f in FIGS if f in figs))
+        inst = tuple(self.instances)
+        if len(inst) != len(FIGS) or any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) or i < 1
+                                         for i in inst):
+            raise ValueError(f"config: instances must be {len(FIGS)} positive ints (per figure {list(FIGS)}), "
+                             f"got {list(inst)}")
+        object.__setattr__(self, "instances", tuple(int(i) for i in inst))
+        for name in ("gaussian", "ou", "pink", "gsde", "param_noise"):
+            vals = tuple(float(v) for v in getattr(self, name))
+            if any(not v > 0 for v in vals) or len(set(vals)) != len(vals):
+                raise ValueError(f"config: {name} sigmas must be distinct numbers > 0, got {list(vals)}")
+            object.__setattr__(self, name, vals)
+        hs = tuple(getattr(self, "lep_h"))
+        if any(isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1 for h in hs) or len(set(hs)) != len(hs):
+            raise ValueError(f"config: lep_h must be distinct positive ints, got {list(hs)}")
+        object.__setattr__(self, "lep_h", tuple(int(h) for h in hs))
+        if self.replay_dtype not in ("float32", "float16"):
+            raise ValueError(f"config: replay_dtype must be float32 or float16, got {self.replay_dtype!r}")
+        for name in ("total_steps", "pipe_steps"):
+            if getattr(self, name) % self.eval_every:
+                raise ValueError(f"config: {name} {getattr(self, name)} must be a multiple of eval_every {self.eval_every}")
+        if self.eval_every % (100 * self.ddpg_num_envs):
+            raise ValueError(f"config: eval_every {self.eval_every} must be a multiple of a DDPG cycle, "
+                             f"100 x ddpg_num_envs = {100 * self.ddpg_num_envs}")
+        if self.eval_every % (self.ppo_n_steps * self.ppo_num_envs):
+            raise ValueError(f"config: eval_every {self.eval_every} must be a multiple of a PPO update, "
+                             f"ppo_n_steps x ppo_num_envs = {self.ppo_n_steps * self.ppo_num_envs}")
+        for name in ("total_steps", "pipe_steps"):
+            if (getattr(self, name) // self.eval_every) % self.chunk_evals:
+                raise ValueError(f"config: chunk_evals {self.chunk_evals} must divide the "
+                                 f"{getattr(self, name) // self.eval_every} curve points of {name}")
+        if not 0.0 < self.lep_val_frac < 1.0:
+            raise ValueError(f"config: lep_val_frac must lie in (0, 1), got {self.lep_val_frac}")
+        if self.min_policies > self.pipe_instances:
+            raise ValueError(f"config: min_policies {self.min_policies} exceeds pipe_instances {self.pipe_instances}")
+        if self.min_policies * self.rollout_episodes < 2:
+            raise ValueError("config: min_policies * rollout_episodes must be >= 2 (the LEP's held-out split)")
+
+    # ---- derived
+    def fig_instances(self, fig: str) -> int:
+        return self.instances[FIGS.index("fig6" if fig == "fig7" else fig)]
+
+    def replay_capacity(self, steps: int) -> int:
+        """The ring per lane: ``ddpg_replay`` but no more than the lane's steps (a bigger ring is
+        never filled), a multiple of ``ddpg_num_envs``, at least one batch."""
+        E = self.ddpg_num_envs
+        cap = max(min(self.ddpg_replay, steps), self.ddpg_batch_size, E)
+        return -(-cap // E) * E
+
+    def lep_hs(self) -> tuple:
+        """Every h an LEP is trained for: the figures' grid and the pipeline's own."""
+        return tuple(sorted(set(self.lep_h) | {self.pipe_lep_h}))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+_TINY = dict(
+    instances=(1, 1, 1, 1), seeds=1, total_steps=400, eval_every=200, eval_episodes=1, gaussian=(0.2,), ou=(),
+    lep_h=(10,), ppo=True, ddpg_num_envs=1, ddpg_train_steps=10, ddpg_batch_size=32, replay_dtype="float32",
+    ppo_num_envs=1, ppo_n_steps=200, ppo_minibatches=4, ppo_epochs=1, pipe_instances=2, pipe_steps=400,
+    rollout_episodes=2, min_policies=2, fallback_unsolved=True, pipe_lep_h=10, lep_hidden=16, lep_steps=40,
+    lep_eval_every=20, lep_batch=16, lep_val_frac=0.25, lep_val_windows=64, cpu_fast_compile=True)
+PRESETS = {
+    "tiny": _TINY,
+    "quick": dict(
+        instances=(2, 2, 2, 2), seeds=1, total_steps=25_600, eval_every=6_400, eval_episodes=2, gaussian=(0.2,),
+        ou=(0.2,), lep_h=(25,), ddpg_num_envs=4, ddpg_train_steps=50, replay_dtype="float32", ppo_num_envs=4,
+        ppo_n_steps=64, ppo_minibatches=4, ppo_epochs=4, pipe_instances=4, pipe_steps=25_600, rollout_episodes=4,
+        min_policies=4, fallback_unsolved=True, lep_hidden=64, lep_steps=2000, lep_eval_every=250,
+        lep_val_frac=0.25, lep_val_windows=512, chunk_evals=2),
+    "paper": dict(),
+    "paper3": dict(seeds=3, pink=SIGMA_GRID, gsde=SIGMA_GRID, param_noise=SIGMA_GRID, lillicrap=True),
+}
+PRESET_NAMES = tuple(PRESETS)
+
+
+def preset(name: str, **overrides) -> CampaignConfig:
+    """The ``name`` preset (``PRESETS``) with ``overrides`` (CampaignConfig fields)."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; valid: {list(PRESET_NAMES)}")
+    valid = {f.name for f in dataclasses.fields(CampaignConfig)} - {"preset"}
+    unknown = sorted(set(overrides) - valid)
+    if unknown:
+        raise ValueError(f"config: unknown field(s) {unknown}; valid: {sorted(valid)}")
+    return CampaignConfig(preset=name, **{**PRESETS[name], **overrides})
+
+
+def parse_value(cls, key: str, text: str):
+    """``text`` as the type of dataclass ``cls``'s field ``key``: int, float, bool (true/false/1/0),
+    str, or a comma-separated tuple (empty text: ()). ValueError naming the field otherwise."""
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "preset"}
+    if key not in fields:
+        raise ValueError(f"--set: unknown field {key!r}; valid: {sorted(fields)}")
+    f = fields[key]
+    default = f.default if f.default is not dataclasses.MISSING else None
+    try:
+        if f.type in (bool, "bool"):
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError("expected true or false")
+            return text.lower() in ("true", "1")
+        if f.type in (tuple, "tuple"):
+            items = [v.strip() for v in text.split(",") if v.strip()]
+            kind = str if default and isinstance(default[0], str) else int if (
+                default and all(isinstance(v, int) for v in default)) else float
+            return tuple(kind(v) for v in items)
+        if f.type in (int, "int"):
+            return int(text)
+        if f.type in (float, "float"):
+            return float(text)
+        return text
+    except ValueError as e:
+        raise ValueError(f"--set {key}={text}: not a valid {f.type if isinstance(f.type, str) else f.type.__name__} "
+                         f"({e})") from None
+
+
+def parse_overrides(cls, pairs) -> dict:
+    """``["FIELD=VALUE", ...]`` (the CLI's ``--set``) as overrides of dataclass ``cls``'s fields."""
+    out = {}
+    for pair in pairs or ():
+        key, sep, text = str(pair).partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set {pair!r}: expected FIELD=VALUE")
+        out[key.strip()] = parse_value(cls, key.strip(), text.strip())
+    return out
+
+
+def with_overrides(config, pairs):
+    """``config`` (a frozen dataclass) with the ``--set`` pairs applied."""
+    return dataclasses.replace(config, **parse_overrides(type(config), pairs))
+
+
+__all__ = ["CampaignConfig", "PRESETS", "PRESET_NAMES", "preset", "parse_value", "parse_overrides", "with_overrides",
+           "FIGS", "FIG_TASK", "FIG_LEP", "SIGMA_GRID", "H_GRID"]

@@ -1,0 +1,110 @@
+"""One worker per unit: claims that several processes or hosts sharing a folder agree on.
+
+``claim(folder, name, worker)`` creates ``<folder>/<name>.json`` with ``O_CREAT | O_EXCL`` (atomic on
+local and NFS v3+ file systems), so exactly one worker gets a unit; the claim is refreshed by a
+heartbeat thread every ``HEARTBEAT_S`` while the unit runs. A claim whose heartbeat is older than
+``ttl_s`` belongs to a dead worker: the next worker renames it away (an atomic rename, so one of
+several racing workers wins) and claims the unit itself. ``release`` deletes the claim.
+"""
+import json
+import os
+import socket
+import threading
+import time
+import uuid
+from pathlib import Path
+
+HEARTBEAT_S = 20.0  # seconds between heartbeats of a held claim (ours)
+CLAIM_TTL_S = 120.0  # a claim without a heartbeat for this long has expired (ours: 6 missed heartbeats)
+
+
+def worker_id() -> str:
+    """host:pid:random, unique per process."""
+    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
+
+
+def read(folder, name: str):
+    """The claim on ``name`` as a dict (worker, host, pid, started, heartbeat), or None."""
+    try:
+        return json.loads((Path(folder) / f"{name}.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def expired(info, ttl_s: float = CLAIM_TTL_S, now: float = None) -> bool:
+    return info is None or (time.time() if now is None else now) - float(info.get("heartbeat", 0)) > ttl_s
+
+
+class Claim:
+    """A held claim; ``release()`` when done (also a context manager)."""
+
+    def __init__(self, path: Path, info: dict):
+        self.path, self.info = path, info
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, name=f"lepjax-claim-{path.stem}", daemon=True)
+        self._thread.start()
+
+    def _beat(self):
+        while not self._stop.wait(HEARTBEAT_S):
+            self.info["heartbeat"] = time.time()
+            tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex[:6]}")
+            try:
+                tmp.write_text(json.dumps(self.info))
+                os.replace(tmp, self.path)
+            except OSError:
+                pass
+
+    def release(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        try:
+            if (read(self.path.parent, self.path.stem) or {}).get("worker") == self.info["worker"]:
+                self.path.unlink()
+        except OSError:
+            pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+
+def claim(folder, name: str, worker: str, ttl_s: float = CLAIM_TTL_S):
+    """A ``Claim`` on unit ``name`` for ``worker``, or None if a live claim of another worker holds it."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.json"
+    for _ in range(2):
+        now = time.time()
+        info = {"worker": worker, "host": socket.gethostname(), "pid": os.getpid(), "started": now, "heartbeat": now}
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            held = read(folder, name)
+            if held is not None and not expired(held, ttl_s):
+                return None
+            try:  # take over an expired (or unreadable) claim: one racing worker wins the rename
+                os.rename(path, folder / f".expired-{name}-{uuid.uuid4().hex[:6]}.json")
+            except OSError:
+                return None
+            continue
+        with os.fdopen(fd, "w") as f:
+            json.dump(info, f)
+        return Claim(path, info)
+    return None
+
+
+def active(folder, ttl_s: float = CLAIM_TTL_S) -> dict:
+    """{unit name: claim info} of the live claims in ``folder``."""
+    out = {}
+    for p in Path(folder).glob("*.json"):
+        if p.name.startswith("."):
+            continue
+        info = read(folder, p.stem)
+        if info is not None and not expired(info, ttl_s):
+            out[p.stem] = info
+    return out
+
+
+__all__ = ["Claim", "claim", "read", "expired", "active", "worker_id", "HEARTBEAT_S", "CLAIM_TTL_S"]

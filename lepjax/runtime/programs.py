@@ -1,0 +1,98 @@
+"""Compiled programs cached by key in this process, compiled ahead of their use in background threads.
+
+  progs = programs.Registry()
+  progs.precompile([(key, lambda: jitted.lower(*args))])   # returns at once; traced and compiled behind
+  compiled = progs.get(key, lambda: jitted.lower(*args))    # ready, pending (waits), or compiled now
+  out = compiled(*args)
+
+Tracing holds the GIL, so one thread traces every pending program in order while ``COMPILE_WORKERS``
+threads compile them (XLA compiles one program on about one core). A failed background compilation
+is retried by ``get`` in the caller's thread, where its error then surfaces. ``compiler_options``
+(e.g. ``CPU_FAST_COMPILE``) are passed to every compilation. On the persistent compilation cache
+(``lepjax._config.enable_cache``) a program compiled in an earlier process loads in seconds.
+"""
+import concurrent.futures
+import threading
+import time
+
+COMPILE_WORKERS = 2
+"""Threads compiling ahead (ours): two keep both cores of a laptop-class CPU busy while a third traces
+(BENCHMARKS.md, "Wall time of the quick preset")."""
+CPU_FAST_COMPILE = {"xla_backend_optimization_level": 0}
+"""XLA:CPU options for test-size runs (ours). Measured on this repo's 2-core CPU: the tiny PPO
+program compiled in 23 s instead of 41 s; its run got slower (0.58 s against 0.24 s); curves agreed
+to ~1e-6."""
+
+
+class Registry:
+    """key -> compiled program (or a Future while it compiles in the background)."""
+
+    def __init__(self, compiler_options=None, workers: int = COMPILE_WORKERS):
+        self.options = dict(compiler_options or {})
+        self.workers = workers
+        self._programs = {}
+        self._lock = threading.Lock()
+        self.compile_s = {}  # key -> seconds its compilation took (tracing + XLA), wherever it ran
+
+    def _compile(self, key, lowered_or_lower):
+        t0 = time.perf_counter()
+        lowered = lowered_or_lower() if callable(lowered_or_lower) else lowered_or_lower
+        out = lowered.compile(compiler_options=self.options or None)
+        self.compile_s[key] = self.compile_s.get(key, 0.0) + time.perf_counter() - t0
+        return out
+
+    def get(self, key, lower):
+        """The compiled program ``key``: cached, from its background compilation, or ``lower()``
+        compiled now."""
+        with self._lock:
+            value = self._programs.get(key)
+        if isinstance(value, concurrent.futures.Future):
+            try:
+                value = value.result()
+            except BaseException:  # noqa: BLE001  (compiled again below, where the error surfaces)
+                value = None
+        if value is None:
+            value = self._compile(key, lower)
+        with self._lock:
+            self._programs[key] = value
+        return value
+
+    def has(self, key) -> bool:
+        return key in self._programs
+
+    def precompile(self, specs) -> None:
+        """Trace and compile ``specs`` = [(key, lower)] in the background, in order (keys already
+        known are skipped)."""
+        todo = []
+        with self._lock:
+            for key, lower in specs:
+                if key not in self._programs:
+                    fut = concurrent.futures.Future()
+                    self._programs[key] = fut
+                    todo.append((key, fut, lower))
+        if not todo:
+            return
+        pool = concurrent.futures.ThreadPoolExecutor(max(1, self.workers), thread_name_prefix="lepjax-compile")
+
+        def compile_one(key, fut, lowered, t_trace):
+            try:
+                fut.set_result(self._compile(key, lowered))
+                self.compile_s[key] += t_trace
+            except BaseException as e:  # noqa: BLE001
+                fut.set_exception(e)
+
+        def trace_all():
+            for key, fut, lower in todo:
+                t0 = time.perf_counter()
+                try:
+                    lowered = lower()
+                except BaseException as e:  # noqa: BLE001
+                    fut.set_exception(e)
+                    continue
+                pool.submit(compile_one, key, fut, lowered, time.perf_counter() - t0)
+            pool.shutdown(wait=False)
+
+        threading.Thread(target=trace_all, name="lepjax-trace", daemon=True).start()
+
+
+__all__ = ["Registry", "COMPILE_WORKERS", "CPU_FAST_COMPILE"]

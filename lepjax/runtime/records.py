@@ -1,0 +1,134 @@
+"""Atomic unit directories and the reads that name the file when it is bad.
+
+A unit's outputs become visible all at once: ``unit_dir(root, name)`` yields a fresh temporary folder
+``<root>/.tmp-<name>-<id>``; when the block ends without error, ``record.json`` (the unit's record:
+its spec digest, inputs, timings, metadata) is written into it last and the folder is renamed to
+``<root>/<name>``. An error, a kill or a lost machine leaves at most a temporary folder, which
+``clean_stale(root)`` removes; the unit is then simply not done. If another worker finished the same
+unit first, its folder is kept and this one discarded.
+"""
+import contextlib
+import json
+import os
+import shutil
+import time
+import uuid
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from lepjax.io import atomic_write_text
+
+RECORD = "record.json"
+TMP_PREFIX = ".tmp-"
+STALE_TMP_S = 24 * 3600.0
+"""A temporary unit folder untouched this long belongs to a dead worker (ours: units take minutes)."""
+
+
+class BadFile(ValueError):
+    """A stored file that cannot be read; the message names the file and what to do."""
+
+
+def read_json(path, what: str = "record", fix: str = None):
+    """The JSON in ``path``; BadFile naming the file (and ``fix``) if it is missing or corrupt."""
+    path = Path(path)
+    fix = fix or f"delete {path} and rerun to recreate it"
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise BadFile(f"{what} {path} does not exist; {fix}") from None
+    except (OSError, ValueError) as e:
+        raise BadFile(f"{what} {path} is unreadable ({type(e).__name__}: {e}); {fix}") from None
+
+
+def load_npz(path, what: str = "data", fix: str = None) -> dict:
+    """{name: array} of the .npz at ``path``; BadFile naming the file if it is missing or corrupt."""
+    path = Path(path)
+    fix = fix or f"delete {path.parent} and rerun to recreate it"
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in f.files}
+    except FileNotFoundError:
+        raise BadFile(f"{what} {path} does not exist; {fix}") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise BadFile(f"{what} {path} is unreadable ({type(e).__name__}: {e}); {fix}") from None
+
+
+def write_json(path, obj) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=1, default=_jsonable, sort_keys=False) + "\n")
+
+
+def _jsonable(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
+def save_npz(path, **arrays) -> None:
+    """Arrays into ``path`` (uncompressed .npz), atomically."""
+    from lepjax.io import atomic_writer  # noqa: PLC0415
+
+    with atomic_writer(path) as f:
+        np.savez(f, **arrays)
+
+
+def is_done(root, name: str) -> bool:
+    return (Path(root) / name / RECORD).exists()
+
+
+def read_record(root, name: str) -> dict:
+    d = Path(root) / name
+    return read_json(d / RECORD, f"unit {name}'s record", fix=f"delete {d} and rerun the campaign to redo the unit")
+
+
+@contextlib.contextmanager
+def unit_dir(root, name: str, record: dict):
+    """``with unit_dir(root, name, record) as tmp:`` write the unit's files into ``tmp``; on success
+    ``record`` (updated by the block as it likes) is written as ``record.json`` and ``tmp`` becomes
+    ``root/name``. Yields the temporary folder (a Path)."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = root / f"{TMP_PREFIX}{name}-{uuid.uuid4().hex[:8]}"
+    tmp.mkdir()
+    try:
+        yield tmp
+        write_json(tmp / RECORD, record)
+        final = root / name
+        try:
+            os.rename(tmp, final)  # atomic; fails if another worker's copy is already there
+        except OSError:
+            if not (final / RECORD).exists():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)  # theirs is complete: keep it
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def clean_stale(root, max_age_s: float = STALE_TMP_S, *, all_of_them: bool = False) -> list:
+    """Remove temporary unit folders older than ``max_age_s`` (or all: ``all_of_them``, when no other
+    worker can be writing); returns their names."""
+    root = Path(root)
+    gone = []
+    if not root.is_dir():
+        return gone
+    now = time.time()
+    for p in root.glob(f"{TMP_PREFIX}*"):
+        if p.is_dir() and (all_of_them or now - p.stat().st_mtime > max_age_s):
+            shutil.rmtree(p, ignore_errors=True)
+            gone.append(p.name)
+    return gone
+
+
+def clean_unit(root, name: str) -> None:
+    """Remove the temporary folders of unit ``name`` (call it holding the unit's claim: nobody else
+    is writing them)."""
+    for p in Path(root).glob(f"{TMP_PREFIX}{name}-*"):
+        shutil.rmtree(p, ignore_errors=True)
+
+
+__all__ = ["clean_unit", "BadFile", "read_json", "load_npz", "write_json", "save_npz", "is_done", "read_record", "unit_dir",
+           "clean_stale", "RECORD"]
