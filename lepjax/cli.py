@@ -280,6 +280,9 @@ def main(argv=None):
     b.add_argument("--lep-h", type=int, default=10)
     b.add_argument("--runs", default=None, help="a reproduce --out folder: wall time etc. of its stored runs")
     b.add_argument("--json", default=None, help="also write every row here (atomically), with metadata")
+    from lepjax.experiments import campaign_cli
+
+    campaign_cli.add_parser(sub)
     args = ap.parse_args(argv)
     import os
 
@@ -288,7 +291,7 @@ def main(argv=None):
     if not os.environ.get("LEPJAX_CACHE_DIR"):  # compiled programs are kept between invocations
         _config.enable_cache(_config.DEFAULT_CLI_CACHE)
     handlers = {"demo": _demo, "reproduce": _reproduce, "plot": _plot, "train": _train, "fit-lep": _fit_lep,
-                "bench": _bench, "results": _results}
+                "bench": _bench, "results": _results, "campaign": campaign_cli.main}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input: a clear message, no traceback

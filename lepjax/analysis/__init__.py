@@ -8,7 +8,7 @@ Fig 1; ``figures``: matplotlib panels (matplotlib imported only when a plot is d
 from lepjax.analysis.aggregates import (ALPHA, N_BOOTSTRAP, BootstrapCI, iqm, percentile_ci,
                                         performance_profile, performance_profile_ci,
                                         probability_of_improvement, probability_of_improvement_ci,
-                                        stratified_bootstrap_ci, stratified_resample_indices)
+                                        stratified_bootstrap_ci, stratified_resample_indices, cluster_bootstrap_ci)
 from lepjax.analysis.circular import (circular_entropy, circular_variance, circular_variance_from_density,
                                       entropy_from_density, wrap_angle)
 from lepjax.analysis.curves import Spread, final_returns, mean_and_spread, mean_curve_crossing
@@ -22,7 +22,7 @@ __all__ = [
     "mean_curve_crossing", "mean_and_spread", "final_returns",
     "time_to_threshold", "fraction_solved", "kaplan_meier", "survival_at", "km_median", "restricted_mean",
     "speedup",
-    "iqm", "stratified_resample_indices", "percentile_ci", "stratified_bootstrap_ci",
+    "iqm", "stratified_resample_indices", "percentile_ci", "stratified_bootstrap_ci", "cluster_bootstrap_ci",
     "probability_of_improvement", "probability_of_improvement_ci", "performance_profile",
     "performance_profile_ci",
     "wrap_angle", "circular_variance", "circular_entropy", "entropy_from_density",

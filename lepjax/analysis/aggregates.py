@@ -107,6 +107,41 @@ def stratified_bootstrap_ci(x, strata=None, statistic: Callable = np.mean, n_boo
     return percentile_ci(est, samples, alpha)
 
 
+def cluster_bootstrap_ci(xs, clusters, statistic: Callable, n_boot: int = N_BOOTSTRAP, alpha: float = ALPHA,
+                         seed: int = 0) -> BootstrapCI:
+    """Cluster bootstrap percentile CI: the clusters (task instances) are resampled with replacement,
+    each draw taking all runs of the chosen clusters, the same draws for every array (paired methods
+    run on the same instances). This treats the instances as a sample from the task's distribution,
+    which is what a claim about the task needs, and works with one run per instance (where the
+    within-stratum bootstrap cannot vary).
+
+    xs: tuple of arrays (R_i, ...) (runs on axis 0); clusters: tuple of (R_i,) int ids, the same id set
+    in each. ``statistic(*xs_b, *clusters_b)`` gets the resampled arrays and their cluster ids, the
+    k-th drawn cluster relabelled k (a cluster drawn twice counts as two)."""
+    xs = tuple(check_finite(f"x[{i}]", a) for i, a in enumerate(xs))
+    cs = tuple(check_strata(c, a.shape[0], f"clusters[{i}]") for i, (a, c) in enumerate(zip(xs, clusters)))
+    ids = np.unique(cs[0])
+    if any(not np.array_equal(np.unique(c), ids) for c in cs[1:]):
+        raise ValueError("cluster_bootstrap_ci: every array needs the same set of cluster ids")
+    n_boot = check_count("n_boot", n_boot)
+    rng = np.random.default_rng(seed)
+    members = [{k: np.flatnonzero(c == k) for k in ids} for c in cs]
+
+    def draw(pick):
+        out_x, out_c = [], []
+        for a, m in zip(xs, members):
+            rows = [m[k] for k in pick]
+            out_x.append(a[np.concatenate(rows)])
+            out_c.append(np.concatenate([np.full(len(r), j) for j, r in enumerate(rows)]))
+        return out_x + out_c
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        est = statistic(*draw(ids))
+        samples = np.stack([np.asarray(statistic(*draw(ids[rng.integers(0, ids.size, ids.size)])), dtype=float)
+                            for _ in range(n_boot)])
+    return percentile_ci(est, samples, alpha)
+
+
 # ----------------------------------------------------------------------------- comparisons
 def _poi_pooled(x: np.ndarray, y: np.ndarray) -> float:
     ys = np.sort(y)

@@ -318,4 +318,24 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
             "seconds": time.time() - t_start}
 
 
-__all__ = ["plan", "status", "status_table", "run", "check_folder", "estimate_s", "max_lanes", "GPU_COST"]
+def resolve_config(results, preset: str = None, pairs=()) -> K.CampaignConfig:
+    """The campaign's config: ``preset`` (or the one preset ``results/campaign.json`` records), as
+    recorded there if it is, with the ``--set`` pairs applied."""
+    path = Path(results) / "campaign.json"
+    seen = records.read_json(path, "campaign record")["configs"] if path.exists() else {}
+    if preset is None:
+        if len(seen) != 1:
+            raise ValueError(f"campaign: give --preset ({'one of ' + str(sorted(seen)) if seen else 'e.g. paper'}); "
+                             f"{path} records {len(seen)} configs")
+        preset = next(iter(seen))
+    if preset in seen:
+        fields = {f.name for f in dataclasses.fields(K.CampaignConfig)}
+        stored = {k: tuple(v) if isinstance(v, list) else v for k, v in seen[preset].items() if k in fields}
+        config = K.CampaignConfig(**stored)
+    else:
+        config = K.preset(preset)
+    return K.with_overrides(config, pairs)
+
+
+
+__all__ = ["resolve_config", "plan", "status", "status_table", "run", "check_folder", "estimate_s", "max_lanes", "GPU_COST"]

@@ -20,27 +20,73 @@ from lepjax.io import atomic_write_text
 N_BOOT = 2000  # bootstrap resamples per CI (rliable's default for its profiles, lepjax.analysis)
 
 
-def methods(groups: dict, pooled: bool = False) -> dict:
-    """{label: (curves (R, G), strata (R,))}: per family its best value, or all values pooled."""
+FAMILY_LABELS = {"ddpg_gaussian": "DDPG Gaussian", "ddpg_ou": "DDPG OU", "ddpg_pink": "DDPG pink",
+                 "ddpg_gsde": "DDPG gSDE", "ddpg_param_noise": "DDPG param noise", "ppo": "PPO"}
+
+
+def _family(name: str) -> str:
+    preset, _, base = name.partition("_") if name.startswith("lillicrap_") else ("", "", name)
+    label = FAMILY_LABELS.get(base, "DDPG + LEP " + base[4:] if base.startswith("lep_") else base)
+    return label + (f" ({preset})" if preset else "")
+
+
+def choices(groups: dict, pooled: bool = False) -> dict:
+    """{label: (group, value index or None for pooled)}: per family its best value ("best": highest
+    mean normalised return over the whole curve), or all values pooled; of the LEP h groups the best."""
     out = {}
     for name, g in groups.items():
-        family = {"ddpg_gaussian": "DDPG Gaussian", "ddpg_ou": "DDPG OU", "ddpg_pink": "DDPG pink",
-                  "ppo": "PPO"}.get(name, "DDPG + LEP " + name[4:] if name.startswith("lep_") else name)
-        curve, v = g["curve"], g["lane_value"]
+        family, curve, v = _family(name), g["curve"], g["lane_value"]
         if pooled:
-            out[family + " (pooled)"] = (curve, g["lane_instance"])
+            out[family + " (pooled)"] = (name, None)
             continue
         scores = [np.mean(curve[v == k]) for k in range(len(g["values"]))]
         best = int(np.argmax(scores))
-        label = family if name == "ppo" or name.startswith("lep_") else f"{family} sigma={g['values'][best]:g}"
-        out[label] = (curve[v == best], g["lane_instance"][v == best])
-    if not pooled:  # LEP h values are separate groups: keep the best h only
-        leps = {k: val for k, val in out.items() if k.startswith("DDPG + LEP")}
-        if len(leps) > 1:
-            best = max(leps, key=lambda k: np.mean(leps[k][0]))
-            for k in leps:
-                if k != best:
-                    out.pop(k)
+        lep_or_ppo = name.endswith("ppo") or "lep_h" in name
+        out[family if lep_or_ppo else f"{family} sigma={g['values'][best]:g}"] = (name, best)
+    if not pooled:  # LEP h values are separate groups: keep the best h only (per preset)
+        for preset in {"", " (lillicrap)"}:
+            leps = {k: c for k, c in out.items() if k.startswith("DDPG + LEP") and k.endswith(preset)
+                    and (preset or not k.endswith(")"))}
+            if len(leps) > 1:
+                score = lambda k: np.mean(groups[out[k][0]]["curve"])  # noqa: E731
+                best = max(leps, key=score)
+                for k in leps:
+                    if k != best:
+                        out.pop(k)
+    return out
+
+
+def methods(groups: dict, pooled: bool = False) -> dict:
+    """{label: (curves (R, G), strata (R,))} of ``choices``."""
+    out = {}
+    for label, (name, k) in choices(groups, pooled).items():
+        g = groups[name]
+        mask = np.ones(len(g["curve"]), bool) if k is None else g["lane_value"] == k
+        out[label] = (g["curve"][mask], g["lane_instance"][mask])
+    return out
+
+
+def exploration(groups: dict, pooled: bool = False) -> dict:
+    """{label: {abs_noise, noise_std (means over action dims), noise_to_action, first / last period's
+    noise_to_action}} of the DDPG methods of ``choices`` (training-step means of their runs)."""
+    from lepjax.agents.ddpg import exploration_summary  # noqa: PLC0415
+
+    out = {}
+    steps = None
+    for label, (name, k) in choices(groups, pooled).items():
+        g = groups[name]
+        if "explore" not in g:
+            continue
+        mask = np.ones(len(g["curve"]), bool) if k is None else g["lane_value"] == k
+        e = g["explore"][mask]  # (R, P, 4, act)
+        steps = np.diff(np.concatenate([[0], np.asarray(g["eval_steps"], np.float64)]))
+        whole = exploration_summary(e.sum((0, 1)), steps.sum() * len(e))
+        first = exploration_summary(e[:, 0].sum(0), steps[0] * len(e))
+        last = exploration_summary(e[:, -1].sum(0), steps[-1] * len(e))
+        out[label] = {"abs_noise": float(whole["abs_noise"].mean()), "noise_std": float(whole["noise_std"].mean()),
+                      "noise_to_action": float(whole["noise_to_action"]),
+                      "noise_to_action_first": float(first["noise_to_action"]),
+                      "noise_to_action_last": float(last["noise_to_action"])}
     return out
 
 
@@ -48,34 +94,66 @@ def _is_lep(label):
     return label.startswith("DDPG + LEP")
 
 
+PAPER_DDPG = ("DDPG Gaussian", "DDPG OU")  # the paper's DDPG baselines; the other families are beyond it
+
+
+def _preset_of(label: str) -> str:
+    return label[label.rindex("(") + 1:-1] if label.endswith(")") and "(" in label else ""
+
+
+def compare(steps, base, new, thr: float, seed: int = 0) -> dict:
+    """LEP (``new``) against a DDPG method (``base``), each (curves (R, G), instances (R,)): the RMST
+    speed-up and P(new > base) of the final return, with cluster-bootstrap 95 % CIs (instances
+    resampled, the same draws for both: ``analysis.cluster_bootstrap_ci``)."""
+    tau = float(steps[-1])
+    tb, ob = A.time_to_threshold(steps, base[0], thr)
+    tn, on = A.time_to_threshold(steps, new[0], thr)
+    data = (np.column_stack([tb, ob]), np.column_stack([tn, on]))
+
+    def ratio(db, dn, cb, cn):
+        rb, rn = (A.restricted_mean(d[:, 0], d[:, 1] > 0.5, tau) for d in (db, dn))
+        return np.float64(rb) / np.float64(rn)
+
+    sp = A.cluster_bootstrap_ci(data, (base[1], new[1]), ratio, N_BOOT, seed=seed)
+    fx, fy = A.final_returns(new[0]), A.final_returns(base[0])
+    poi = A.cluster_bootstrap_ci((fx, fy), (new[1], base[1]),
+                                 lambda x, y, cx, cy: A.probability_of_improvement(x, y, cx, cy), N_BOOT, seed=seed)
+    pick = lambda ci: {f: float(getattr(ci, f)) for f in ("estimate", "lo", "hi")}  # noqa: E731
+    return {"speedup_rmst": pick(sp), "prob_improvement_final": pick(poi)}
+
+
 def statistics(steps, meths: dict, thr: float, seed: int = 0) -> dict:
+    """Per method: runs, instances, the paper's mean-curve crossing, fraction solved, Kaplan-Meier
+    median and RMST of the time to threshold, final mean / IQR / IQM (cluster-bootstrap CI). Per LEP
+    method, against the fastest of the paper's DDPG baselines of its preset (``vs``): ``compare``;
+    and against every DDPG family beyond the paper (``beyond``)."""
     tau = float(steps[-1])
     rows = {}
     for label, (curve, strata) in meths.items():
         times, obs = A.time_to_threshold(steps, curve, thr)
         final = A.final_returns(curve)
+        iq = A.cluster_bootstrap_ci((final,), (strata,), lambda x, c: A.iqm(x), N_BOOT, seed=seed)
         rows[label] = {
             "runs": int(curve.shape[0]), "instances": int(len(np.unique(strata))),
             "mean_curve_crossing": A.mean_curve_crossing(steps, curve, thr),
             "fraction_solved": A.fraction_solved(obs), "km_median": A.km_median(times, obs),
             "rmst": A.restricted_mean(times, obs, tau), "final_mean": float(np.mean(final)),
             "final_iqr": float(np.subtract(*np.percentile(final, [75, 25]))),
-            "final_iqm": A.stratified_bootstrap_ci(final, strata, A.iqm, N_BOOT, seed=seed)._asdict(),
+            "final_iqm": {f: float(getattr(iq, f)) for f in ("estimate", "lo", "hi")},
         }
-        rows[label]["final_iqm"].pop("samples", None)
-    ddpgs = [k for k in meths if k.startswith("DDPG") and not _is_lep(k)]
     leps = [k for k in meths if _is_lep(k)]
-    if ddpgs and leps:
-        base = min(ddpgs, key=lambda k: rows[k]["rmst"])  # the fastest DDPG (smallest RMST)
-        for k in leps:
-            tb, ob = A.time_to_threshold(steps, meths[base][0], thr)
-            tn, on = A.time_to_threshold(steps, meths[k][0], thr)
-            sp = A.speedup(tb, ob, meths[base][1], tn, on, meths[k][1], stat="rmst", tau=tau, n_boot=N_BOOT, seed=seed)
-            poi = A.probability_of_improvement_ci(A.final_returns(meths[k][0]), A.final_returns(meths[base][0]),
-                                                  meths[k][1], meths[base][1], n_boot=N_BOOT, seed=seed)
+    for k in leps:
+        preset = _preset_of(k)
+        paper = [b for b in meths if not _is_lep(b) and _preset_of(b) == preset
+                 and any(b.startswith(p) for p in PAPER_DDPG)]
+        if paper:
+            base = min(paper, key=lambda b: rows[b]["rmst"])  # the fastest (smallest RMST)
             rows[k]["vs"] = base
-            rows[k]["speedup_rmst"] = {f: getattr(sp, f) for f in ("estimate", "lo", "hi")}
-            rows[k]["prob_improvement_final"] = {f: getattr(poi, f) for f in ("estimate", "lo", "hi")}
+            rows[k].update(compare(steps, meths[base], meths[k], thr, seed))
+        beyond = [b for b in meths if b.startswith("DDPG") and not _is_lep(b) and not preset and not _preset_of(b)
+                  and not any(b.startswith(p) for p in PAPER_DDPG)]
+        if beyond:
+            rows[k]["beyond"] = {b: compare(steps, meths[b], meths[k], thr, seed) for b in beyond}
     return rows
 
 
@@ -84,9 +162,8 @@ def _fmt(x):
 
 
 def table(rows: dict, thr: float) -> str:
-    lines = [f"threshold {thr:.3f} (normalised return); times in env steps; CIs: stratified bootstrap 95 %"]
-    if all(r["runs"] == r["instances"] for r in rows.values()):
-        lines.append("(one run per instance: a bootstrap within instances cannot vary, so every CI has zero width)")
+    lines = [f"threshold {thr:.3f} (normalised return); times in env steps; CIs: 95 %, cluster bootstrap over "
+             "task instances (the same draws for the methods compared)"]
     lines += ["", "| method | runs | mean curve crosses | solved | KM median | RMST | final IQM [95 % CI] | "
              "LEP speed-up (RMST) [CI] | P(LEP > DDPG) final [CI] |", "|---|---:|---:|---:|---:|---:|---|---|---|"]
     for label, r in rows.items():
@@ -98,11 +175,40 @@ def table(rows: dict, thr: float) -> str:
             f"{_fmt(r['km_median'])} | {_fmt(r['rmst'])} | {iq['estimate']:.3f} [{iq['lo']:.3f}, {iq['hi']:.3f}] | "
             + (f"{sp['estimate']:.2f} [{sp['lo']:.2f}, {sp['hi']:.2f}] vs {r['vs']}" if sp else "") + " | "
             + (f"{poi['estimate']:.2f} [{poi['lo']:.2f}, {poi['hi']:.2f}]" if poi else "") + " |")
+    beyond = [(k, b, c) for k, r in rows.items() for b, c in r.get("beyond", {}).items()]
+    if beyond:
+        lines += ["", "Beyond the paper: LEP against the other exploration families", "",
+                  "| LEP | against | LEP speed-up (RMST) [CI] | P(LEP > it) final [CI] |", "|---|---|---|---|"]
+        for k, b, c in beyond:
+            sp, poi = c["speedup_rmst"], c["prob_improvement_final"]
+            lines.append(f"| {k} | {b} | {sp['estimate']:.2f} [{sp['lo']:.2f}, {sp['hi']:.2f}] | "
+                         f"{poi['estimate']:.2f} [{poi['lo']:.2f}, {poi['hi']:.2f}] |")
     return "\n".join(lines) + "\n"
 
 
-def report(run_dir, fig: str, groups: dict, *, seed: int = 0) -> dict:
-    """Write ``<fig>_table.md``, ``<fig>_stats.json`` and ``<fig>.png`` into ``run_dir``."""
+def exploration_table(expl: dict, lep: dict = None) -> str:
+    """Markdown: per DDPG method its exploration magnitude; per LEP window its held-out NLL by source."""
+    lines = ["", "Exploration (training-step means): |noise| per action dimension, its std, and |noise| / |policy "
+             "action| over the whole run, its first and last curve period", "",
+             "| method | mean abs noise | noise std | abs noise / abs action | first period | last period |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for label, r in expl.items():
+        lines.append(f"| {label} | {r['abs_noise']:.3f} | {r['noise_std']:.3f} | {r['noise_to_action']:.2f} | "
+                     f"{r['noise_to_action_first']:.2f} | {r['noise_to_action_last']:.2f} |")
+    if lep:
+        lines += ["", f"LEP held-out NLL (nats per action dimension; a state-independent Gaussian scores "
+                  f"{lep['val_nll_marginal_gaussian']:.3f}), trained on {lep['n_train']} trajectories", "",
+                  "| h | val NLL | by source |", "|---:|---:|---|"]
+        for h, r in sorted(lep["leps"].items(), key=lambda kv: int(kv[0])):
+            by = ", ".join(f"{k} {v:.3f}" for k, v in r["val_nll_by_source"].items())
+            lines.append(f"| {h} | {r['final_val_nll']:.3f} | {by} |")
+    return "\n".join(lines) + "\n"
+
+
+def report(run_dir, fig: str, groups: dict, *, seed: int = 0, preset: str = None, task: str = None, lep: dict = None,
+           partial: bool = False) -> dict:
+    """Write ``<fig>_table.md``, ``<fig>_stats.json`` and ``<fig>.png`` into ``run_dir``. ``lep``: the
+    LEP unit's record counts (held-out NLL per h and source); ``partial``: some lanes are missing."""
     run_dir = Path(run_dir)
     if not groups:
         raise ValueError(f"report: no finished groups in {run_dir}")
@@ -111,7 +217,11 @@ def report(run_dir, fig: str, groups: dict, *, seed: int = 0) -> dict:
     pooled = fig == "fig7"
     meths = methods(groups, pooled=pooled)
     rows = statistics(steps, meths, thr, seed)
-    atomic_write_text(run_dir / f"{fig}_table.md", table(rows, thr))
+    expl = exploration(groups, pooled=pooled)
+    for label, r in expl.items():
+        rows[label]["exploration"] = r
+    head = f"{fig}: task {task}, preset {preset}" + (" (PARTIAL: some runs are not trained yet)" if partial else "")
+    atomic_write_text(run_dir / f"{fig}_table.md", head + "\n\n" + table(rows, thr) + exploration_table(expl, lep))
     atomic_write_text(run_dir / f"{fig}_stats.json", json.dumps(rows, indent=1, default=float))
     _figure(run_dir / f"{fig}.png", fig, steps, meths, thr)
     return rows

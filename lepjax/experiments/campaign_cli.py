@@ -1,0 +1,59 @@
+"""``lepjax campaign plan | status | run RESULTS``: the command line of ``lepjax.experiments.campaign``
+(argparse only at import; the campaign's modules load when the command runs)."""
+from lepjax.experiments import configs as K
+
+
+def add_parser(sub) -> None:
+    """The ``lepjax campaign`` subcommand."""
+    c = sub.add_parser("campaign", help="an experiment as short resumable units: plan, status, run",
+                       description="An experiment cut into units that each fit one short GPU command (lepjax.experiments.campaign).")
+    c.add_argument("action", choices=["plan", "status", "run"], help="plan: every unit, its inputs, lanes and "
+                   "estimated H100 minutes; status: done / running / ready / waiting / failed; run: the ready units")
+    c.add_argument("results", help="the results folder (e.g. experiments/results/paper)")
+    c.add_argument("--preset", choices=list(K.PRESET_NAMES), default=None,
+                   help="tiny (CPU test), quick (CPU, minutes), paper (the paper's protocol), paper3 (+ 3 seeds, "
+                        "beyond-paper noises, Lillicrap row); default: the one the folder records")
+    c.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="config overrides (CampaignConfig)")
+    c.add_argument("--budget-s", type=float, default=None, help="run: start no unit whose estimate exceeds what "
+                   "is left of this many seconds (default: no budget)")
+    c.add_argument("--only", nargs="*", default=None, metavar="UNIT", help="run: these units only")
+    c.add_argument("--max-units", type=int, default=None, help="run: at most this many units")
+    c.add_argument("--worker", default=None, help="run: this worker's name in claims (default host:pid:random)")
+    c.add_argument("--json", default=None, help="plan / status: also write the rows to this JSON file")
+
+
+def main(args) -> int:
+    from lepjax.experiments.campaign import plan, resolve_config, run, status, status_table  # noqa: PLC0415
+    from lepjax.runtime import records  # noqa: PLC0415
+
+    config = resolve_config(args.results, args.preset, args.set)
+    if args.action == "plan":
+        rows = [{"name": u.name, "kind": u.kind, "program": u.program, "lanes": len(u.lanes), "deps": list(u.deps),
+                 "est_s": u.est_s, "digest": u.digest, "state": ""} for u in plan(config)]
+        print(f"campaign {config.preset}: {len(rows)} units")
+        print(status_table(rows))
+    elif args.action == "status":
+        rows = status(args.results, config)
+        print(status_table(rows))
+    else:
+        from lepjax.experiments import collect  # noqa: PLC0415
+
+        out = run(args.results, config, budget_s=args.budget_s, only=args.only, max_units=args.max_units,
+                  worker=args.worker, progress=_progress)
+        figs = collect.plot(args.results, config)
+        print(f"ran {out['ran'] or 'nothing'}; " + (f"left for a later budget: {out['skipped_budget']}; "
+              if out["skipped_budget"] else "") + ("all units done" if out["done"] else "units left")
+              + (f"; figures written: {sorted(figs)}" if figs else ""))
+        rows = status(args.results, config)
+        print(status_table(rows))
+    if args.json:
+        records.write_json(args.json, {"preset": config.preset, "rows": rows})
+    return 0
+
+
+def _progress(iterable, total, desc):
+    try:
+        from tqdm.auto import tqdm  # noqa: PLC0415
+    except ImportError:  # pragma: no cover
+        return iterable
+    return tqdm(iterable, total=total, desc=desc, mininterval=5.0)

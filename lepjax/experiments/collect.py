@@ -1,0 +1,105 @@
+"""From a campaign's finished units to each figure's groups, tables and pictures (no training).
+
+  groups = collect.figure_groups("experiments/results/paper", cfg, "fig3")   # {group: arrays}
+  collect.plot("experiments/results/paper", cfg)          # <results>/<fig>/: png, table, stats, config
+
+A figure's *groups* are its lanes grouped by method family (``Lane.group``: ddpg_gaussian, ddpg_ou,
+..., lep_h25, ppo, lillicrap_ddpg_ou, ...), gathered from whichever units trained them:
+``curve`` (runs, curve points) normalised returns, ``lane_value`` (index into ``values``),
+``lane_instance``, ``lane_seed``, ``eval_steps``, ``threshold``, and for DDPG ``explore`` (runs,
+curve points, 4, act: the exploration statistics of ``lepjax.agents.ddpg.EXPLORE_STATS``, summed
+per curve period). ``lepjax.experiments.report`` turns them into the statistics.
+"""
+from pathlib import Path
+
+import numpy as np
+
+from lepjax.experiments import configs as K
+from lepjax.experiments import lanes as LN
+from lepjax.runtime import records
+
+
+def _units_root(results) -> Path:
+    return Path(results) / "units"
+
+
+def finished_train_units(results, config: K.CampaignConfig) -> list:
+    """(unit, its curves) of every finished train unit of the plan."""
+    from lepjax.experiments import campaign  # noqa: PLC0415
+
+    root = _units_root(results)
+    out = []
+    for u in campaign.plan(config):
+        if u.kind == "train" and records.is_done(root, u.name):
+            curves = records.load_npz(root / u.name / "curves.npz", f"unit {u.name}'s curves",
+                                      fix=f"delete {root / u.name} and rerun the campaign to redo the unit")
+            out.append((u, curves))
+    return out
+
+
+def figure_groups(results, config: K.CampaignConfig, fig: str, trained=None) -> dict:
+    """{group: arrays} of ``fig``'s lanes in the finished units (fig7: fig6's lanes); empty if none."""
+    src = "fig6" if fig == "fig7" else fig
+    rows = {}
+    for u, curves in trained if trained is not None else finished_train_units(results, config):
+        for j, ln in enumerate(u.lanes):
+            if ln.fig == src:
+                rows.setdefault(ln.group, []).append((ln, curves, j))
+    out = {}
+    for group, items in sorted(rows.items()):
+        values = tuple(sorted({ln.value for ln, _, _ in items}))
+        order = sorted(range(len(items)), key=lambda k: (items[k][0].value, items[k][0].instance, items[k][0].seed))
+        items = [items[k] for k in order]
+        curve = np.stack([c["curve_normalised"][j] for _, c, j in items])
+        g = {"curve": curve, "eval_steps": items[0][1]["eval_steps"], "values": np.asarray(values),
+             "lane_value": np.asarray([values.index(ln.value) for ln, _, _ in items]),
+             "lane_instance": np.asarray([ln.instance for ln, _, _ in items]),
+             "lane_seed": np.asarray([ln.seed for ln, _, _ in items]),
+             "threshold": float(items[0][1]["threshold"][items[0][2]])}
+        if all("explore" in c for _, c, _ in items):
+            g["explore"] = np.stack([c["explore"][j] for _, c, j in items])
+        out[group] = g
+    return out
+
+
+def lep_summaries(results, config: K.CampaignConfig) -> dict:
+    """{"lep1": counts, "lep2": counts} of the finished LEP units (selection, NLL per h and source)."""
+    from lepjax.experiments import campaign  # noqa: PLC0415
+
+    root = _units_root(results)
+    return {u.program: records.read_record(root, u.name)["counts"] for u in campaign.plan(config)
+            if u.kind == "lep" and records.is_done(root, u.name)}
+
+
+def expected_runs(config: K.CampaignConfig, fig: str) -> int:
+    src = "fig6" if fig == "fig7" else fig
+    return sum(ln.fig == src for ln in LN.figure_lanes(config))
+
+
+def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = False) -> dict:
+    """Figure, table and statistics of every figure of ``config`` (or ``figs``) whose lanes are all
+    trained, into ``<results>/<fig>/``; returns {fig: statistics}. ``allow_partial``: also figures
+    with some lanes still untrained (marked as such in the table)."""
+    from lepjax.experiments import report  # noqa: PLC0415
+
+    figs = figs or [f for f in (*config.figures, "fig7") if f != "fig7" or "fig6" in config.figures]
+    trained = finished_train_units(results, config)
+    leps = lep_summaries(results, config)
+    out = {}
+    for fig in figs:
+        groups = figure_groups(results, config, fig, trained)
+        n = sum(len(g["curve"]) for g in groups.values())
+        want = expected_runs(config, fig)
+        if not groups or (n < want and not allow_partial):
+            continue
+        d = Path(results) / fig
+        d.mkdir(parents=True, exist_ok=True)
+        meta = {"fig": fig, "preset": config.preset, "task": K.FIG_TASK[fig], "runs": n, "expected_runs": want,
+                "config": config.to_dict()}
+        records.write_json(d / "config.json", meta)
+        out[fig] = report.report(d, fig, groups, preset=config.preset, task=K.FIG_TASK[fig],
+                                 lep=leps.get(K.FIG_LEP[fig]), partial=n < want)
+    return out
+
+
+__all__ = ["figure_groups", "finished_train_units", "lep_summaries", "plot", "expected_runs"]
