@@ -295,7 +295,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                     registry.precompile(tp.lower_specs())
                 prepare_ahead()
                 rec = U.run(config, u, units_root, sources=[by_name[d] for d in u.deps if by_name[d].kind == "train"],
-                            registry=registry, progress=progress, prepared=tp, verbose=False)
+                            registry=registry, progress=progress, prepared=tp, verbose=False, worker=worker)
                 (failed_dir / f"{u.name}.json").unlink(missing_ok=True)
                 ran.append(u.name)
                 if verbose:

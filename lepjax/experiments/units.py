@@ -444,7 +444,7 @@ def run_lep(config: K.CampaignConfig, unit: Unit, sources: list, units_root, out
 # --------------------------------------------------------------------------- one unit, start to finish
 
 def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registry: Registry = None, progress=None,
-        prepared: TrainProgram = None, verbose: bool = False) -> dict:
+        prepared: TrainProgram = None, verbose: bool = False, worker: str = "") -> dict:
     """Run ``unit`` and write it into ``units_root/<name>/`` atomically; returns its record.
     ``sources``: for a lep unit, the train ``Unit`` objects it reads policies from."""
     if registry is None:
@@ -452,7 +452,7 @@ def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registr
     t0 = time.perf_counter()
     record = {"format": FORMAT, "name": unit.name, "kind": unit.kind, "program": unit.program, "digest": unit.digest,
               "deps": list(unit.deps), "lanes": [ln.to_json() for ln in unit.lanes], "spec": spec(config, unit),
-              "devices": sharding.device_summary()["device_count"]}
+              "devices": sharding.device_summary()["device_count"], "worker": worker}
     with records.unit_dir(units_root, unit.name, record) as tmp:
         if unit.kind == "train":
             tp = prepared if prepared is not None else prepare_train(config, unit, units_root)

@@ -1,0 +1,209 @@
+"""The campaign (issue 14): plans of every preset, units that run start to finish and leave nothing
+behind when cut, resumption across calls with the numbers of one uninterrupted run, two workers
+sharing one results folder, and claims that expire.
+
+The end-to-end runs use the ``tiny`` preset on fig 3 alone (one task: four small units), which
+compile in a few minutes on a 2-core CPU and then come from the persistent compilation cache."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lepjax.experiments import campaign, collect, configs
+from lepjax.experiments import lanes as LN
+from lepjax.runtime import claims, records
+
+REPO = Path(__file__).resolve().parents[1]
+TINY3 = configs.preset("tiny", figures=("fig3",))
+
+
+def test_paper_plan_units_and_lanes():
+    cfg = configs.preset("paper")
+    units = campaign.plan(cfg)
+    names = [u.name for u in units]
+    assert names[:2] == ["noise.0", "noise.1"] and {"ppo", "lep1", "lep1_ddpg", "lep2", "lep2_ddpg"} <= set(names)
+    lanes = [ln for u in units for ln in u.lanes]
+    fig = [ln for ln in lanes if not ln.is_pipeline]
+    assert len(fig) == len(set(fig)) == (6 + 6 + 18 + 50) * (5 + 5 + 4 + 1)  # one run per instance and setting
+    assert sum(ln.is_pipeline for ln in lanes) == 300  # 100 PPO reach + 100 force + 100 circle policies
+    by = {u.name: u for u in units}
+    assert by["lep1"].deps == ("ppo",) and by["lep1_ddpg"].deps == ("lep1",) and by["lep2"].deps == ("lep1_ddpg",)
+    assert all(u.est_s <= configs.UNIT_MINUTES * 60 for u in units)
+    for u in units:  # memory: every DDPG unit's replay fits the unit budget
+        if u.kind == "train" and u.program != "ppo":
+            assert len(u.lanes) * campaign._bytes_per_lane(cfg, cfg.total_steps) <= cfg.unit_memory_gib * 2**30
+
+
+def test_paper3_plan_contains_paper_units_unchanged():
+    paper = {u.name: u.digest for u in campaign.plan(configs.preset("paper"))}
+    p3 = campaign.plan(configs.preset("paper3"))
+    assert {u.name: u.digest for u in p3 if u.name in paper} == paper
+    lanes = [ln for u in p3 for ln in u.lanes if not ln.is_pipeline]
+    assert len(lanes) == len(set(lanes))
+    assert {ln.seed for ln in lanes} == {0, 1, 2}
+    assert {ln.method for ln in lanes} == {"gaussian", "ou", "pink", "gsde", "param_noise", "lep", "ppo"}
+    assert {ln.agent for ln in lanes} == {"baselines", "lillicrap"}
+    # every figure lane of paper3 is in exactly one unit
+    assert len(lanes) == len(LN.figure_lanes(configs.preset("paper3")))
+
+
+def test_lane_keys_and_instances_do_not_depend_on_config_sizes():
+    small, big = configs.preset("paper", instances=(2, 2, 2, 2)), configs.preset("paper3")
+    ln = [LN.Lane("fig4", "force", "ou", 0.2, 1, 0), LN.Lane("pipe", "reach", "ppo", 0.0, 1, 0)]
+    import jax
+
+    ka, kb = (jax.random.key_data(LN.lane_keys(c, ln)) for c in (small, big))
+    np.testing.assert_array_equal(np.asarray(ka), np.asarray(kb))
+    ia, ib = LN.instance_params(small, ln), LN.instance_params(big, ln)
+    np.testing.assert_array_equal(np.asarray(ia.goal), np.asarray(ib.goal))
+    other = LN.lane_keys(small, [LN.Lane("fig4", "force", "ppo", 0.0, 1, 0), LN.Lane("fig4", "force", "ou", 0.2, 2, 0)])
+    kd = np.asarray(jax.random.key_data(other))
+    np.testing.assert_array_equal(kd[0], np.asarray(ka)[0])  # same instance and seed: same key, any method
+    assert not np.array_equal(kd[1], kd[0])
+
+
+def test_config_validation_and_set_parsing():
+    with pytest.raises(ValueError, match="unknown preset"):
+        configs.preset("huge")
+    with pytest.raises(ValueError, match="multiple of a DDPG cycle"):
+        configs.preset("paper", eval_every=1000)
+    with pytest.raises(ValueError, match="instances must be 4"):
+        configs.preset("paper", instances=(1, 2))
+    cfg = configs.with_overrides(configs.preset("tiny"), ["seeds=2", "gaussian=0.1,0.3", "ppo=false", "figures=fig3,fig6"])
+    assert (cfg.seeds, cfg.gaussian, cfg.ppo, cfg.figures) == (2, (0.1, 0.3), False, ("fig3", "fig6"))
+    with pytest.raises(ValueError, match="unknown field 'sedes'"):
+        configs.with_overrides(cfg, ["sedes=2"])
+    with pytest.raises(ValueError, match="seeds=two"):
+        configs.with_overrides(cfg, ["seeds=two"])
+
+
+def test_claims_are_exclusive_and_expire(tmp_path):
+    a = claims.claim(tmp_path, "u", "worker-a")
+    assert a is not None and claims.claim(tmp_path, "u", "worker-b") is None
+    assert set(claims.active(tmp_path)) == {"u"}
+    a._stop.set()  # a dead worker: no more heartbeats
+    info = claims.read(tmp_path, "u")
+    info["heartbeat"] = time.time() - 2 * claims.CLAIM_TTL_S
+    (tmp_path / "u.json").write_text(json.dumps(info))
+    b = claims.claim(tmp_path, "u", "worker-b")
+    assert b is not None and claims.read(tmp_path, "u")["worker"] == "worker-b"
+    a.release()  # the dead worker's late release does not drop b's claim
+    assert claims.read(tmp_path, "u")["worker"] == "worker-b"
+    b.release()
+    assert claims.read(tmp_path, "u") is None
+
+
+def test_unit_dir_is_all_or_nothing(tmp_path):
+    with pytest.raises(RuntimeError):
+        with records.unit_dir(tmp_path, "u", {"x": 1}) as d:
+            (d / "curves.npz").write_bytes(b"half")
+            raise RuntimeError("killed")
+    assert not (tmp_path / "u").exists() and not list(tmp_path.iterdir())
+    with records.unit_dir(tmp_path, "u", {"x": 1}) as d:
+        (d / "a.txt").write_text("ok")
+    assert records.is_done(tmp_path, "u") and records.read_record(tmp_path, "u") == {"x": 1}
+    (tmp_path / "u" / "record.json").write_text('{"x": ')
+    with pytest.raises(records.BadFile, match=r"u.*record.json.*unreadable.*delete"):
+        records.read_record(tmp_path, "u")
+
+
+def _tables(results):
+    return {p.name: p.read_text().split("\n", 1)[1] for p in sorted(Path(results).glob("fig*/fig*_table.md"))}
+
+
+def _curves(results):
+    return {p.parent.name: records.load_npz(p)["curve"] for p in sorted(Path(results).glob("units/*/curves.npz"))}
+
+
+@pytest.fixture(scope="module")
+def one_call(tmp_path_factory):
+    """The tiny fig-3 campaign run through in one call."""
+    d = tmp_path_factory.mktemp("campaign") / "one"
+    out = campaign.run(d, TINY3, verbose=False)
+    collect.plot(d, TINY3)
+    return d, out
+
+
+def test_campaign_runs_to_the_end_and_plots(one_call):
+    d, out = one_call
+    assert out["done"] and out["ran"] == [u.name for u in campaign.plan(TINY3)] and not out["failed"]
+    rows = campaign.status(d, TINY3)
+    assert all(r["state"] == "done" for r in rows)
+    rec = records.read_record(d / "units", "fig3-lep1")
+    assert rec["counts"]["selection"]["reach"]["fallback_used"] and set(rec["counts"]["leps"]) == {"10"}
+    assert (d / "units" / "fig3-lep1" / "lep_h10.npz").exists()
+    assert (d / "fig3" / "fig3.png").exists()
+    table = (d / "fig3" / "fig3_table.md").read_text()
+    assert "DDPG + LEP h10" in table and "Exploration" in table and "LEP held-out NLL" in table
+    again = campaign.run(d, TINY3, verbose=False)  # nothing left to do
+    assert again["ran"] == [] and again["done"]
+
+
+def test_two_calls_give_the_numbers_of_one(one_call, tmp_path):
+    d1, _ = one_call
+    d2 = tmp_path / "two"
+    first = campaign.run(d2, TINY3, max_units=2, verbose=False)
+    assert len(first["ran"]) == 2 and not first["done"]
+    assert [r["state"] for r in campaign.status(d2, TINY3)] == ["done", "done", "ready", "waiting"]
+    second = campaign.run(d2, TINY3, verbose=False)
+    assert second["done"] and len(second["ran"]) == 2
+    collect.plot(d2, TINY3)
+    c1, c2 = _curves(d1), _curves(d2)
+    assert c1.keys() == c2.keys()
+    for k in c1:
+        np.testing.assert_array_equal(c1[k], c2[k])
+    assert _tables(d1) == _tables(d2)
+
+
+def test_budget_leaves_units_for_a_later_call(tmp_path):
+    out = campaign.run(tmp_path, TINY3, budget_s=1.0, verbose=False)
+    assert out["ran"] == [] and set(out["skipped_budget"]) == {"fig3-noise", "fig3-ppo"}
+
+
+def test_a_different_config_is_refused_in_the_same_folder(one_call):
+    d, _ = one_call
+    with pytest.raises(ValueError, match="made with another config"):
+        campaign.run(d, configs.with_overrides(TINY3, ["seed=5"]), verbose=False)
+
+
+def _cli(results, *extra):
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
+    return [sys.executable, "-m", "lepjax.cli", "campaign", "run", str(results), "--preset", "tiny",
+            "--set", "figures=fig3", *extra], env
+
+
+def test_unit_killed_midway_leaves_no_trace_and_reruns_cleanly(tmp_path, one_call):
+    cmd, env = _cli(tmp_path, "--only", "fig3-noise")
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 600
+    while time.time() < deadline and not list((tmp_path / "units").glob(".tmp-fig3-noise-*")):
+        time.sleep(0.2)
+    assert list((tmp_path / "units").glob(".tmp-fig3-noise-*")), "the unit never started"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (tmp_path / "units" / "fig3-noise").exists()
+    assert campaign.status(tmp_path, TINY3)[0]["state"] in ("ready", "running")  # the dead claim expires
+    (tmp_path / "claims" / "fig3-noise.json").unlink()  # as after its expiry
+    out = campaign.run(tmp_path, TINY3, only=["fig3-noise"], verbose=False)
+    assert out["ran"] == ["fig3-noise"] and not list((tmp_path / "units").glob(".tmp-*"))
+    np.testing.assert_array_equal(_curves(tmp_path)["fig3-noise"], _curves(one_call[0])["fig3-noise"])
+
+
+def test_two_workers_share_a_campaign_without_running_a_unit_twice(tmp_path):
+    procs = []
+    for w in ("w1", "w2"):
+        cmd, env = _cli(tmp_path, "--worker", w)
+        procs.append(subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+    logs = [p.communicate(timeout=1500)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), logs
+    units = [u.name for u in campaign.plan(TINY3)]
+    workers = {u: records.read_record(tmp_path / "units", u)["worker"] for u in units}
+    assert set(workers.values()) <= {"w1", "w2"}
+    started = [line for log in logs for line in log.splitlines() if line.startswith("[campaign]") and "lanes" in line]
+    assert sorted(line.split(":")[0] for line in started) == sorted(f"[campaign] {u}" for u in units)
