@@ -183,11 +183,33 @@ def check_folder(results, config: K.CampaignConfig, units=None) -> None:
                     f"this plan's {u.digest}); use another results folder, or delete that unit to redo it")
 
 
+def config_key(config: K.CampaignConfig) -> str:
+    """The key of ``config`` in ``campaign.json``: its preset, and its figures if not all of them."""
+    return config.preset if config.figures == K.FIGS else f"{config.preset}:{'-'.join(config.figures)}"
+
+
 def _note_config(results, config) -> None:
     path = Path(results) / "campaign.json"
     doc = records.read_json(path, "campaign record") if path.exists() else {"format": FORMAT, "configs": {}}
-    doc["configs"][config.preset] = config.to_dict()
+    doc["configs"][config_key(config)] = config.to_dict()
     records.write_json(path, doc)
+
+
+def _from_dict(d: dict) -> K.CampaignConfig:
+    import dataclasses as dc  # noqa: PLC0415
+
+    fields = {f.name for f in dc.fields(K.CampaignConfig)}
+    return K.CampaignConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in fields})
+
+
+def recorded_configs(results, preset: str = None) -> list:
+    """The configs ``results/campaign.json`` records (of ``preset`` only, if given)."""
+    path = Path(results) / "campaign.json"
+    if not path.exists():
+        raise ValueError(f"campaign: {results} holds no campaign (no campaign.json); run one there first")
+    seen = records.read_json(path, "campaign record")["configs"]
+    out = [_from_dict(d) for d in seen.values()]
+    return [c for c in out if preset is None or c.preset == preset]
 
 
 def status(results, config: K.CampaignConfig) -> list:
@@ -319,23 +341,19 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
 
 
 def resolve_config(results, preset: str = None, pairs=()) -> K.CampaignConfig:
-    """The campaign's config: ``preset`` (or the one preset ``results/campaign.json`` records), as
-    recorded there if it is, with the ``--set`` pairs applied."""
+    """The campaign's config: ``preset`` (or the one config ``results/campaign.json`` records), as
+    recorded there if it is (all figures), with the ``--set`` pairs applied."""
     path = Path(results) / "campaign.json"
     seen = records.read_json(path, "campaign record")["configs"] if path.exists() else {}
     if preset is None:
         if len(seen) != 1:
             raise ValueError(f"campaign: give --preset ({'one of ' + str(sorted(seen)) if seen else 'e.g. paper'}); "
                              f"{path} records {len(seen)} configs")
-        preset = next(iter(seen))
-    if preset in seen:
-        fields = {f.name for f in dataclasses.fields(K.CampaignConfig)}
-        stored = {k: tuple(v) if isinstance(v, list) else v for k, v in seen[preset].items() if k in fields}
-        config = K.CampaignConfig(**stored)
+        config = _from_dict(next(iter(seen.values())))
     else:
-        config = K.preset(preset)
+        config = _from_dict(seen[preset]) if preset in seen else K.preset(preset)
     return K.with_overrides(config, pairs)
 
 
 
-__all__ = ["resolve_config", "plan", "status", "status_table", "run", "check_folder", "estimate_s", "max_lanes", "GPU_COST"]
+__all__ = ["resolve_config", "recorded_configs", "config_key", "plan", "status", "status_table", "run", "check_folder", "estimate_s", "max_lanes", "GPU_COST"]

@@ -102,4 +102,40 @@ def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = 
     return out
 
 
-__all__ = ["figure_groups", "finished_train_units", "lep_summaries", "plot", "expected_runs"]
+def cost_rows(results, config: K.CampaignConfig) -> list:
+    """Per finished unit of the plan: lanes, env steps per lane, wall / compile / train seconds,
+    env-steps/s, peak device memory, device and commit (the campaign's cost table)."""
+    from lepjax.experiments import campaign  # noqa: PLC0415
+
+    root = _units_root(results)
+    rows = []
+    for u in campaign.plan(config):
+        if not records.is_done(root, u.name):
+            continue
+        rec = records.read_record(root, u.name)
+        c = rec.get("counts", {})
+        t = c.get("timings", {})
+        rows.append({"unit": u.name, "kind": f"{u.kind}:{u.program}", "lanes": len(u.lanes),
+                     "env_steps_per_lane": c.get("env_steps_per_lane"), "wall_s": rec.get("wall_s"),
+                     "compile_s": t.get("compile_s"), "train_s": t.get("train_s"),
+                     "env_steps_per_s": t.get("env_steps_per_s"), "est_s": u.est_s,
+                     "device_peak_bytes": c.get("memory", {}).get("device_peak_bytes"),
+                     "device": rec.get("device"), "git_commit": rec.get("git_commit")})
+    return rows
+
+
+def cost_table(rows) -> str:
+    gib = lambda b: f"{b / 2**30:.1f}" if b else "-"  # noqa: E731
+    num = lambda x, f="{:.0f}": f.format(x) if x is not None else "-"  # noqa: E731
+    lines = ["| unit | kind | lanes | env steps / lane | wall s | compile s | train s | env-steps/s | est. s | "
+             "peak GiB | device |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for r in rows:
+        lines.append(f"| {r['unit']} | {r['kind']} | {r['lanes'] or '-'} | {num(r['env_steps_per_lane'])} | "
+                     f"{num(r['wall_s'])} | {num(r['compile_s'])} | {num(r['train_s'])} | "
+                     f"{num(r['env_steps_per_s'], '{:,.0f}')} | {num(r['est_s'])} | {gib(r['device_peak_bytes'])} | "
+                     f"{r['device']} |")
+    total = sum(r["wall_s"] or 0 for r in rows) / 60
+    return "\n".join(lines) + f"\n\n{len(rows)} units, {total:.1f} minutes of wall time in all\n"
+
+
+__all__ = ["cost_rows", "cost_table", "figure_groups", "finished_train_units", "lep_summaries", "plot", "expected_runs"]
