@@ -207,3 +207,18 @@ def test_two_workers_share_a_campaign_without_running_a_unit_twice(tmp_path):
     assert set(workers.values()) <= {"w1", "w2"}
     started = [line for log in logs for line in log.splitlines() if line.startswith("[campaign]") and "lanes" in line]
     assert sorted(line.split(":")[0] for line in started) == sorted(f"[campaign] {u}" for u in units)
+
+
+def test_a_lane_trains_the_same_in_a_merged_program_as_alone(one_call, tmp_path):
+    """The fig-3 Gaussian lane of the tiny campaign, alone in its noise unit (one branch), and merged
+    with an OU lane (a switch of two branches, two lanes): the same run up to float rounding."""
+    d1, _ = one_call
+    both = configs.with_overrides(TINY3, ["ou=0.2"])
+    (unit,) = [u for u in campaign.plan(both) if u.name == "fig3-noise"]
+    assert [ln.method for ln in unit.lanes] == ["gaussian", "ou"]
+    campaign.run(tmp_path, both, only=["fig3-noise"], verbose=False)
+    merged = records.load_npz(tmp_path / "units" / "fig3-noise" / "curves.npz")
+    alone = records.load_npz(d1 / "units" / "fig3-noise" / "curves.npz")
+    np.testing.assert_allclose(merged["curve_normalised"][0], alone["curve_normalised"][0], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(merged["explore"][0], alone["explore"][0], rtol=1e-4, atol=1e-4)
+    assert not np.allclose(merged["curve_normalised"][1], merged["curve_normalised"][0])  # the OU lane differs
