@@ -1,4 +1,11 @@
-"""Run records: atomic writes and the metadata every saved run carries (config, versions, git commit)."""
+"""Run records: atomic writes, checked reads and the metadata every saved run carries.
+
+* ``atomic_writer`` / ``atomic_write_bytes`` / ``atomic_write_text``: a file appears whole or not at
+  all, with the mode a plain ``open`` would give (0666 less the umask).
+* ``check_writable(path, flag)``: called by every command before it computes anything.
+* ``read_json`` / ``load_npz``: every stored JSON / NPZ file lepjax reads goes through them; a missing,
+  truncated or corrupt file raises ``lepjax.errors.UserError`` naming the file and what to do.
+"""
 import contextlib
 import datetime
 import json
@@ -6,18 +13,40 @@ import os
 import platform
 import subprocess
 import tempfile
+import zipfile
+import zlib
 from pathlib import Path
+
+from lepjax.errors import UserError
+
+NEW_FILE_MODE = 0o666  # what open(path, "w") asks for; the umask takes its bits off (POSIX creat)
+
+
+def _umask() -> int:
+    """The process umask. Linux reports it in /proc/self/status; elsewhere it is read by setting and
+    restoring it (os.umask has no read-only form)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
 
 
 @contextlib.contextmanager
 def atomic_writer(path):
     """``with atomic_writer(path) as f: ...``: a binary file that becomes ``path`` atomically when the
     block ends (temp file in the same folder, fsync, rename); on an error it is removed, ``path``
-    untouched. Lets large files (checkpoints) stream to disk instead of through one bytes object."""
+    untouched. Lets large files (checkpoints) stream to disk instead of through one bytes object.
+    The file gets mode 0666 less the umask, as ``open`` would give it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, NEW_FILE_MODE & ~_umask())  # mkstemp makes 0600: others could not read results
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
@@ -37,6 +66,81 @@ def atomic_write_bytes(path, data: bytes) -> None:
 
 def atomic_write_text(path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
+
+
+def check_writable(path, flag: str = "--out", kind: str = "dir") -> Path:
+    """Make sure a command can write its output ``path`` before it computes anything; returns it.
+
+    kind "dir": ``path`` is a folder (created if missing) in which a file can be created; kind "file":
+    ``path`` is a file (existing or not) whose folder can take a new file (atomic writes replace it by
+    rename). Raises UserError "<flag> <path>: <what is wrong>; <what to do>" otherwise. A test file is
+    created and removed, so read-only filesystems and missing permissions are caught."""
+    if kind not in ("dir", "file"):
+        raise ValueError(f"check_writable: kind must be 'dir' or 'file', got {kind!r}")
+    path = Path(path)
+    folder = path if kind == "dir" else path.parent
+    if kind == "dir" and path.exists() and not path.is_dir():
+        raise UserError(f"{flag} {path}: is a file, not a folder; give a folder (it is created if missing)")
+    if kind == "file" and path.is_dir():
+        raise UserError(f"{flag} {path}: is a folder; give a file name")
+    for parent in [folder, *folder.parents]:  # a file in the way of the folder path
+        if parent.exists():
+            if not parent.is_dir():
+                raise UserError(f"{flag} {path}: {parent} is a file, not a folder; give another path")
+            break
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".lepjax-write-check.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise UserError(f"{flag} {path}: cannot write there ({e.strerror or e}); give a writable "
+                        f"{'folder' if kind == 'dir' else 'path'}") from None
+    return path
+
+
+def _fix_text(path, fix) -> str:
+    return fix.format(path=path) if fix else f"delete {path} and rerun to recreate it"
+
+
+def read_json(path, what: str = "file", fix: str = None):
+    """The JSON document at ``path``. A missing, unreadable, truncated or non-JSON file raises
+    UserError "<what> <path> is <problem>; <fix>" (``fix`` may use ``{path}``; default: delete it and
+    rerun)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{what} {path} does not exist; {_fix_text(path, fix)}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise UserError(f"{what} {path} cannot be read ({getattr(e, 'strerror', None) or e}); "
+                        f"{_fix_text(path, fix)}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise UserError(f"{what} {path} is truncated or corrupt (JSON: {e.msg} at line {e.lineno} column "
+                        f"{e.colno}); {_fix_text(path, fix)}") from None
+
+
+def load_npz(path, what: str = "file", fix: str = None, keys=None) -> dict:
+    """Every array of the .npz at ``path``, read now, as {name: np.ndarray} (no pickles). A missing,
+    truncated or corrupt file, or one without each of ``keys``, raises UserError naming ``path`` and
+    ``fix`` (as ``read_json``)."""
+    import numpy as np
+
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            out = {k: f[k] for k in f.files}
+    except FileNotFoundError:
+        raise UserError(f"{what} {path} does not exist; {_fix_text(path, fix)}") from None
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, zlib.error) as e:
+        raise UserError(f"{what} {path} is truncated or corrupt ({type(e).__name__}: {e}); "
+                        f"{_fix_text(path, fix)}") from None
+    missing = [k for k in (keys or ()) if k not in out]
+    if missing:
+        raise UserError(f"{what} {path} lacks {missing} (written by another lepjax version?); {_fix_text(path, fix)}")
+    return out
 
 
 def git_commit() -> str:

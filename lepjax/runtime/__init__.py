@@ -1,0 +1,1 @@
+"""Runtime layer: programs, compile cache and precompile, lanes, run records, progress."""
