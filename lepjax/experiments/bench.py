@@ -32,6 +32,7 @@ from lepjax.agents import ddpg, ppo
 from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
 from lepjax.evaluation import evaluate
+from lepjax.io import read_json
 from lepjax.lep.pipeline import STAGES
 from lepjax.pytree import tree_bytes
 
@@ -346,11 +347,9 @@ def train_rates(task: str, agents, lanes, *, noise: str = "gaussian", repeats: i
 
 # --------------------------------------------------------------------------- stored runs
 
-def _read_json(path):
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
+def _read_json(path, fix):
+    """The JSON record at ``path``, None if it does not exist; UserError (naming it) if it is corrupt."""
+    return read_json(path, "run record", fix) if Path(path).exists() else None
 
 
 def run_times(out) -> list:
@@ -364,7 +363,7 @@ def run_times(out) -> list:
         raise ValueError(f"bench: no run directory {str(out)!r}")
     rows = []
     for path in sorted([out / "timings.json"] if (out / "timings.json").exists() else out.glob("*/timings.json")):
-        doc = _read_json(path)
+        doc = _read_json(path, "delete {path} (only the timing record is lost) and rerun")
         if not doc or doc.get("format") != "lepjax.experiments.timings/1":
             continue
         exp = path.parent.name
@@ -377,14 +376,14 @@ def run_times(out) -> list:
             rows.append({"experiment": exp, "kind": "program", "name": name, **p})
     pipes = [out / "pipeline.json"] if (out / "pipeline.json").exists() else sorted(out.glob("pipeline/*/pipeline.json"))
     for path in pipes:
-        doc = _read_json(path)
+        doc = _read_json(path, "delete {path} and rerun the command that made it (finished stages are kept)")
         if not doc:
             continue
         exp = "pipeline/" + path.parent.name
         rows.append({"experiment": exp, "kind": "pipeline", "name": doc["config"].get("preset", ""),
                      "wall_s": doc.get("seconds"), "finished": all(v in ("ran", "skipped") for v in doc["status"].values())})
         for stage in sorted(doc["status"], key=lambda st: STAGES.index(st) if st in STAGES else len(STAGES)):
-            done = _read_json(path.parent / stage / "done.json")
+            done = _read_json(path.parent / stage / "done.json", "rerun the pipeline (that stage reruns)")
             if not done:
                 continue
             t, c = done["timings"], done.get("counts", {})

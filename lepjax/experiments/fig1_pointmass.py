@@ -71,7 +71,8 @@ from lepjax import lep
 from lepjax.analysis.circular import circular_variance_from_density, entropy_from_density
 from lepjax.envs.pointmass import POINTMASS_SPEED, PointMassEnv, pointmass_expert
 from lepjax.envs.rollout import rollout
-from lepjax.io import atomic_write_bytes, atomic_write_text, run_metadata
+from lepjax.errors import UserError
+from lepjax.io import atomic_write_bytes, atomic_write_text, load_npz, run_metadata
 
 FORMAT = "lepjax.experiments.fig1_pointmass/1"
 DATA_FILE, CONFIG_FILE, TABLE_FILE, FIGURE_FILE = "fig1_data.npz", "config.json", "fig1_table.md", "fig1.png"
@@ -509,11 +510,11 @@ def table(summary: dict) -> str:
 
 def load_data(run_dir) -> dict:
     path = Path(run_dir) / DATA_FILE
-    with np.load(path, allow_pickle=False) as f:
-        data = {k: f[k] for k in f.files}
+    data = load_npz(path, "fig1 data", "delete {path} and rerun lepjax reproduce fig1 to recompute it")
     fmt = str(data.get("format", ""))
     if fmt != FORMAT:
-        raise ValueError(f"fig1: {path} is not a {FORMAT} file (format {fmt!r})")
+        raise UserError(f"fig1: {path} is not a {FORMAT} file (format {fmt!r}); delete it and rerun "
+                        "lepjax reproduce fig1")
     return data
 
 

@@ -25,7 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax.io import atomic_write_bytes, run_metadata
+from lepjax.errors import UserError
+from lepjax.io import atomic_write_bytes, load_npz, run_metadata
 from lepjax.validation import positive_int
 
 FORMAT = "lepjax.lep.dataset/1"
@@ -118,11 +119,11 @@ class TrajectoryDataset:
 
     @classmethod
     def load(cls, path) -> "TrajectoryDataset":
-        with np.load(path, allow_pickle=False) as f:
-            fmt = str(f["format"]) if "format" in f.files else None
-            if fmt != FORMAT:
-                raise ValueError(f"TrajectoryDataset.load: {path} is not a {FORMAT} file (format {fmt!r})")
-            return cls(f["states"], f["actions"], f["lengths"], json.loads(str(f["provenance"])))
+        f = load_npz(path, "trajectory dataset", "delete {path} and rerun to collect it again",
+                     keys=("format", "states", "actions", "lengths", "provenance"))
+        if str(f["format"]) != FORMAT:
+            raise UserError(f"TrajectoryDataset.load: {path} is not a {FORMAT} file (format {str(f['format'])!r})")
+        return cls(f["states"], f["actions"], f["lengths"], json.loads(str(f["provenance"])))
 
     # ------------------------------------------------------------------ building
     @classmethod

@@ -17,7 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax.io import atomic_write_bytes, run_metadata
+from lepjax.errors import UserError
+from lepjax.io import atomic_write_bytes, load_npz, run_metadata
 from lepjax.lep.model import LEPConfig, check_params, init_model
 
 FORMAT = "lepjax.lep.model/1"
@@ -79,28 +80,28 @@ def save_lep(path, params, config: LEPConfig, data_summary: dict = None) -> None
 
 def load_lep(path, env=None) -> LEPModel:
     """The LEPModel saved at ``path``; with ``env``, ``check_compatible`` is applied (ValueError)."""
-    with np.load(path, allow_pickle=False) as f:
-        if "meta" not in f.files:
-            raise ValueError(f"load_lep: {path} is not an LEP file (no meta)")
-        meta = json.loads(str(f["meta"]))
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"load_lep: {path} has format {meta.get('format')!r}, expected {FORMAT!r}")
-        config = LEPConfig.from_dict(meta["config"])
-        template = jax.eval_shape(lambda: init_model(jax.random.key(0), config))
-        leaves, flat = [], jax.tree_util.tree_flatten_with_path(template)[0]
-        for p, ref in flat:
-            name = f"p:{_key(p)}"
-            if name not in f.files:
-                raise ValueError(f"load_lep: {path} lacks param {_key(p)!r} that config {config} needs")
-            arr = f[name]
-            if arr.shape != ref.shape:
-                raise ValueError(
-                    f"load_lep: param {_key(p)!r} of {path} has shape {arr.shape}, config wants {ref.shape}"
-                )
-            leaves.append(jnp.asarray(arr, ref.dtype))
-        extra = sorted({k for k in f.files if k.startswith("p:")} - {f"p:{_key(p)}" for p, _ in flat})
-        if extra:
-            raise ValueError(f"load_lep: {path} holds params {extra} the config does not know")
+    f = load_npz(path, "LEP file", "delete {path} and rerun the command that trained it (lepjax fit-lep)")
+    if "meta" not in f:
+        raise UserError(f"load_lep: {path} is not an LEP file (no meta)")
+    meta = json.loads(str(f["meta"]))
+    if meta.get("format") != FORMAT:
+        raise UserError(f"load_lep: {path} has format {meta.get('format')!r}, expected {FORMAT!r}")
+    config = LEPConfig.from_dict(meta["config"])
+    template = jax.eval_shape(lambda: init_model(jax.random.key(0), config))
+    leaves, flat = [], jax.tree_util.tree_flatten_with_path(template)[0]
+    for p, ref in flat:
+        name = f"p:{_key(p)}"
+        if name not in f:
+            raise UserError(f"load_lep: {path} lacks param {_key(p)!r} that config {config} needs")
+        arr = f[name]
+        if arr.shape != ref.shape:
+            raise UserError(
+                f"load_lep: param {_key(p)!r} of {path} has shape {arr.shape}, config wants {ref.shape}"
+            )
+        leaves.append(jnp.asarray(arr, ref.dtype))
+    extra = sorted({k for k in f if k.startswith("p:")} - {f"p:{_key(p)}" for p, _ in flat})
+    if extra:
+        raise UserError(f"load_lep: {path} holds params {extra} the config does not know")
     params = jax.tree.unflatten(jax.tree.structure(template), leaves)
     model = LEPModel(params, config, meta)
     if env is not None:
