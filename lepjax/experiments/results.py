@@ -1,6 +1,10 @@
 """RESULTS.md: the paper's claims (SPEC section 6) beside ours, regenerated from stored run data.
 
-  python -m lepjax.experiments.results runs/paper RESULTS.md     # or: lepjax results --out runs/paper
+  python -m lepjax.experiments.results runs/paper RESULTS.md     # or: lepjax results --out runs/paper --path RESULTS.md
+
+By default the file goes into the run folder itself (``<out>/RESULTS.md``). An existing results file is
+never replaced by one that holds less: a figure it has results for that the new data lacks (or has
+only at a smaller preset than ``paper``) makes ``write_results`` refuse, unless ``force``.
 
 Every number comes from a figure's saved statistics (``<fig>_stats.json``, ``fig1_data.npz``); a
 figure without data is listed as "not run". Each claim gets a mechanical verdict, so the words cannot
@@ -14,12 +18,15 @@ drift from the numbers:
   * Fig. 1: state-only circular variance > STATE_ONLY_NEAR_UNIFORM and the history-conditioned one at
     k = 1 below half of it (analytic and learned).
 """
-import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from lepjax.io import atomic_write_text
+from lepjax.errors import UserError
+from lepjax.io import atomic_write_text, check_writable, load_npz, read_json
+
+NOT_RUN = "not run"  # the "ours" cell of a figure without stored data
 
 STATE_ONLY_NEAR_UNIFORM = 0.8  # ours: circular variance 1 = uniform; 0.8 = "near uniform"
 # The factor a speed-up CI must clear: "more than 2x" (Figs. 3, 4); "about 2x" (Fig. 6) read as > 1.5x (ours).
@@ -91,39 +98,87 @@ def _fig1_row(d):
     return ours, "reproduced" if ok else "not reproduced"
 
 
+def _check_out(out_root) -> None:
+    if not Path(out_root).is_dir():
+        raise UserError(f"--out {out_root}: no such folder; give the --out folder of a `lepjax reproduce` run "
+                        "(e.g. runs/quick)")
+
+
 def rows(out_root) -> list:
+    """One row per figure from the stored data under ``out_root``; UserError if it is not a folder or
+    holds no figure's results."""
     from lepjax import experiments
 
+    _check_out(out_root)
     out = []
     for fig in experiments.FIGURES:
         d = experiments.run_dir(fig, out_root)
         preset = "?"
         if (d / "config.json").exists():
-            preset = json.loads((d / "config.json").read_text())["config"].get("preset", "?")
+            cfg = read_json(d / "config.json", f"{fig} config", f"rerun lepjax reproduce {fig} --out {out_root} "
+                            "(it rewrites {path})")
+            preset = cfg.get("config", {}).get("preset", "?")
+        ours, verdict = NOT_RUN, "-"
         if fig == "fig1":
             path = d / "fig1_data.npz"
             if path.exists():
-                with np.load(path) as f:
-                    ours, verdict = _fig1_row({k: f[k] for k in f.files})
-            else:
-                ours, verdict = "not run", "-"
+                ours, verdict = _fig1_row(load_npz(path, "fig1 data", "delete {path} and rerun lepjax reproduce fig1"))
         else:
             path = d / f"{fig}_stats.json"
-            ours, verdict = _kuka_row(fig, json.loads(path.read_text())) if path.exists() else ("not run", "-")
+            if path.exists():
+                ours, verdict = _kuka_row(fig, read_json(path, f"{fig} statistics",
+                                                         f"rerun lepjax plot {fig} --out {out_root} (it rewrites {{path}})"))
         out.append({"fig": fig, "claim": CLAIMS[fig], "ours": ours, "verdict": verdict, "preset": preset,
                     "figure": str(d / f"{fig}.png")})
+    if all(r["ours"] == NOT_RUN for r in out):
+        raise UserError(f"--out {out_root}: no figure has results there (no <fig>_stats.json or fig1_data.npz); "
+                        f"run `lepjax reproduce FIG --out {out_root}` first, or give the folder that has them")
     return out
 
 
-def write_results(out_root, path="RESULTS.md") -> str:
+def held_results(text: str) -> dict:
+    """{fig: preset} of the figures a RESULTS.md text has results for (rows whose "ours" is not "not run")."""
+    held = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split(" | ")]
+        if len(cells) == 5 and cells[0][3:].isdigit() and cells[0].startswith("fig") and cells[3] != NOT_RUN:
+            held[cells[0]] = cells[2]
+    return held
+
+
+def lost_results(old_text: str, table: list) -> list:
+    """The figures ``old_text`` (a RESULTS.md) has results for that ``table`` (``rows``) would drop:
+    no data now, or paper-preset results replaced by a smaller preset."""
+    new = {r["fig"]: r["preset"] for r in table if r["ours"] != NOT_RUN}
+    return [f for f, preset in held_results(old_text).items()
+            if f not in new or (preset == "paper" and new[f] != "paper")]
+
+
+def default_path(out_root) -> Path:
+    """Where ``lepjax results`` writes without --path: the run folder's own RESULTS.md."""
+    return Path(out_root) / "RESULTS.md"
+
+
+def write_results(out_root, path=None, force: bool = False) -> str:
+    """Write the results table of ``out_root`` to ``path`` (default ``default_path``) and return it.
+    Refuses (UserError) to replace a file that holds results the new table would lose, unless ``force``."""
     from lepjax.io import git_commit
 
+    path = Path(path) if path is not None else default_path(out_root)
+    _check_out(out_root)
+    check_writable(path, "--path", kind="file")
+    table = rows(out_root)
+    if path.exists() and not force:
+        lost = lost_results(path.read_text(encoding="utf-8", errors="replace"), table)
+        if lost:
+            raise UserError(f"--path {path} holds results for {', '.join(lost)} that --out {out_root} lacks (or has only "
+                            "at a smaller preset); writing would lose them. Give --out the folder they came from, "
+                            "another --path, or --force")
     lines = ["# Results: the paper's claims beside ours", "",
              f"Generated by `python -m lepjax.experiments.results {out_root} {path}` from the stored run "
              f"data under `{out_root}` (lepjax commit {git_commit()}). Verdicts are mechanical (rules in "
              "`lepjax/experiments/results.py`); CIs are stratified (by instance) bootstrap 95 % intervals.", "",
              "| fig | paper's claim | preset | ours | verdict |", "|---|---|---|---|---|"]
-    table = rows(out_root)
     for r in table:
         lines.append(f"| {r['fig']} | {r['claim']} | {r['preset']} | {r['ours']} | {r['verdict']} |")
     small = sorted({r["preset"] for r in table if r["preset"] not in ("paper", "?")})
@@ -137,5 +192,8 @@ def write_results(out_root, path="RESULTS.md") -> str:
 
 
 if __name__ == "__main__":
-    print(write_results(sys.argv[1] if len(sys.argv) > 1 else "runs/paper",
-                        sys.argv[2] if len(sys.argv) > 2 else "RESULTS.md"))
+    try:
+        print(write_results(sys.argv[1] if len(sys.argv) > 1 else "runs/paper",
+                            sys.argv[2] if len(sys.argv) > 2 else None))
+    except ValueError as e:
+        sys.exit(f"results: error: {e}")
