@@ -1,18 +1,17 @@
-"""The ``lepjax`` command line.
+"""The ``lepjax`` command line (``lepjax --help``, ``lepjax COMMAND --help``).
 
-    lepjax reproduce FIG|all [--preset quick|paper|tiny] [--out runs/<preset>] [--set FIELD=VALUE ...]
-                                  run a paper figure (resumes an interrupted run), write figure + table
-    lepjax plot FIG|all [--out DIR]   figure + table again from the saved run data alone
-    lepjax results [--out DIR] [--path RESULTS.md]   the paper's claims beside ours, from stored data
-    lepjax train --agent ddpg|ppo --task T [--noise N --sigma S ...] [--lanes L] [--steps N] [--num-envs E]
-                                  train lanes (seeds x instances) of one agent; curves + final params
-    lepjax fit-lep [--preset P] [--until lep1|lep2] [--out DIR]
-                                  the continuous-learning pipeline (PPO -> LEP1 -> DDPG+LEP1 -> LEP2)
-    lepjax bench [env train runs] [--task T] [--lanes L ...] [--agents ddpg ppo lep] [--runs DIR] [--json F]
-                                              env steps/s vs bare MJX, training steps/s per algorithm,
-                                              compile s, peak memory; wall time of each stored experiment
-    lepjax demo [--instances N] [--out DIR]   scripted controllers solving every KUKA task (+ partial
-                                              versions), scores against the frozen thresholds, a figure
+    lepjax reproduce FIG|all    run a paper figure (resumes an interrupted run), write figure + table
+    lepjax plot FIG|all         figure + table again from a run's saved data alone
+    lepjax results              the paper's claims beside ours (RESULTS.md), from stored data
+    lepjax train                train lanes (seeds x instances) of one agent; curves + final params
+    lepjax fit-lep              the continuous-learning pipeline (PPO -> LEP1 -> DDPG+LEP1 -> LEP2)
+    lepjax bench                env steps/s vs bare MJX, training steps/s, compile s, peak memory
+    lepjax demo                 scripted controllers solving every KUKA task (+ partial versions)
+    lepjax render               a GIF / MP4 of a trained policy, a scripted controller or an LEP sample
+
+Every command checks its flags and that it can write its outputs before it computes anything. Bad
+input, a damaged stored file or an unwritable output ends it with one line on stderr naming the flag
+or file and what to do (exit status 2); Ctrl-C says whether the same command resumes (exit 130).
 """
 import argparse
 import json
@@ -20,74 +19,62 @@ import sys
 import time
 from pathlib import Path
 
+from lepjax.envs.kuka_constants import TASKS  # the KUKA tasks
 
-def _demo(args):
-    import jax
-    import numpy as np
-
-    from lepjax.envs import make, physical_success, threshold
-    from lepjax.envs.scripted import modes, scripted_rollouts
-    from lepjax.io import atomic_write_text, run_metadata
-
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rows, curves = [], {}
-    print(f"{'task':13s} {'mode':11s} {'return/len':>10s} {'threshold':>9s} {'physical':>8s}")
-    for task in args.tasks:
-        t0 = time.time()
-        env = make(task)
-        params = jax.vmap(env.sample_params)(jax.random.split(jax.random.PRNGKey(args.seed), args.instances))
-        names = list(modes(task))
-        out = scripted_rollouts(env, params, names, jax.random.PRNGKey(args.seed + 1))
-        score = np.asarray(out["reward"].sum(-1)) / env.episode_length
-        phys = np.asarray(jax.vmap(jax.vmap(lambda tr, p: physical_success(task, tr, p)[0]), in_axes=(0, None))(out, params))
-        for i, name in enumerate(names):
-            rows.append({"task": task, "mode": name, "score": score[i].tolist(), "physical_success": phys[i].tolist()})
-            print(f"{task:13s} {name:11s} {score[i].mean():10.3f} {threshold(task):9.3f} {phys[i].mean():8.0%}")
-        curves[task] = {k: np.asarray(out[k][0, 0]) for k in ("ee_pos", "force", "reward")}
-        curves[task]["params"] = jax.tree.map(lambda x: np.asarray(x[0]), params)
-        print(f"  ({task}: {time.time() - t0:.0f} s incl. compile)", flush=True)
-    atomic_write_text(out_dir / "scores.json", json.dumps({"meta": run_metadata(vars(args)), "rows": rows}, indent=1))
-    _plot_demo(curves, out_dir / "scripted.png")
-    print(f"wrote {out_dir / 'scores.json'} and {out_dir / 'scripted.png'}")
-    return 0
+PRESET_HELP = ("tiny: seconds-sized smoke test (the tests); quick: a small CPU run (2 instances, 1 seed, "
+               "25 600 steps per lane: minutes, nothing solves the task at this size); paper: the paper's "
+               "instance counts, >= 3 seeds and full noise grids (a GPU, hours)")
+# What Ctrl-C means for each command's work (printed in one line).
+ON_INTERRUPT = {
+    "reproduce": "finished groups and the last chunk of each are kept: run the same command again to resume",
+    "fit-lep": "finished stages are kept: run the same command again to resume",
+    "train": "train keeps no checkpoint: run it again to start over (or use lepjax reproduce, which resumes)",
+}
 
 
-def _plot_demo(curves, path):
-    import matplotlib
+def positive_int(text: str) -> int:
+    """argparse type: an int >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive int, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive int, got {v}")
+    return v
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
 
-    fig, axes = plt.subplots(2, len(curves), figsize=(4 * len(curves), 7), squeeze=False)
-    for j, (task, c) in enumerate(curves.items()):
-        ax = axes[0, j]
-        ax.plot(c["ee_pos"][:, 0], c["ee_pos"][:, 1], label="tip path (full solution)")
-        p = c["params"]
-        if task in ("circle", "circle_force"):
-            a = np.linspace(0, 2 * np.pi, 100)
-            ax.plot(p.center[0] + p.radius * np.cos(a), p.center[1] + p.radius * np.sin(a), "k--", label="circle")
-        else:
-            ax.plot(*p.goal[:2], "k*", ms=12, label="goal")
-        ax.set_title(task)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.axis("equal")
-        ax.legend(fontsize=7)
-        ax = axes[1, j]
-        t = np.arange(len(c["reward"])) * 0.01
-        ax.plot(t, c["reward"], label="reward")
-        ax.set_xlabel("t [s]")
-        if task in ("force", "circle_force"):
-            ax2 = ax.twinx()
-            ax2.plot(t, c["force"][:, 2], "C1", label="F_z [N]")
-            ax2.axhline(float(p.force), color="C1", ls="--")
-            ax2.set_ylabel("F_z [N]")
-        ax.set_ylabel("reward per step")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+def nonnegative_float(text: str) -> float:
+    """argparse type: a finite float >= 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return v
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults shown after each option's help (unless None or a flag's False: the help says what
+    happens then); descriptions keep their line breaks."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False) or "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line: "lepjax train: error: argument --lanes: must be a positive int, got 0"."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _noise_names():
+    from lepjax.exploration import NOISE_NAMES
+
+    return [n for n in NOISE_NAMES if n != "lep"]  # an LEP needs a trained model: lepjax reproduce / fit-lep
 
 
 def _figs(name):
@@ -96,13 +83,32 @@ def _figs(name):
     return list(experiments.FIGURES) if name == "all" else [name]
 
 
+# --------------------------------------------------------------------------- commands
+
+def _demo(args):
+    from lepjax.experiments.demo import plot_demo, run_demo
+    from lepjax.io import atomic_write_text, check_writable, run_metadata
+
+    out_dir = check_writable(args.out)
+    rows, curves = run_demo(args.tasks, args.instances, args.seed)
+    atomic_write_text(out_dir / "scores.json", json.dumps({"meta": run_metadata(vars(args)), "rows": rows}, indent=1))
+    plot_demo(curves, out_dir / "scripted.png")
+    print(f"wrote {out_dir / 'scores.json'} and {out_dir / 'scripted.png'}")
+    return 0
+
+
 def _reproduce(args):
     from lepjax import experiments
+    from lepjax.io import check_writable
 
     out = args.out or f"runs/{args.preset}"
-    for fig in _figs(args.fig):
+    figs = _figs(args.fig)
+    check_writable(out)
+    plans = [(fig, experiments.parse_overrides(fig, [] if fig == "fig1" else args.set)) for fig in figs]
+    for fig, _ in plans:
+        check_writable(experiments.run_dir(fig, out))
+    for fig, overrides in plans:
         t0 = time.time()
-        overrides = experiments.parse_overrides(fig, [] if fig == "fig1" else args.set)
         if fig == "fig1" and args.set:
             print(f"[fig1] --set {' '.join(args.set)} does not apply to fig1 (point mass): its preset runs")
         r = experiments.reproduce(fig, args.preset, out, merge=args.merge_noise_groups, **overrides)
@@ -116,7 +122,14 @@ def _reproduce(args):
 
 def _plot(args):
     from lepjax import experiments
+    from lepjax.io import check_writable
 
+    for fig in _figs(args.fig):
+        d = experiments.run_dir(fig, args.out)
+        if not d.is_dir():
+            raise ValueError(f"--out {args.out}: no {d} (run `lepjax reproduce {fig} --out {args.out}` first, or give "
+                             "the --out folder of that run)")
+        check_writable(d)
     for fig in _figs(args.fig):
         experiments.plot(fig, args.out)
         print(f"[{fig}] figure and table rewritten in {experiments.run_dir(fig, args.out)}")
@@ -124,58 +137,33 @@ def _plot(args):
 
 
 def _results(args):
-    from lepjax.experiments.results import write_results
+    from lepjax.experiments.results import default_path, write_results
 
-    print(write_results(args.out, args.path))
+    path = args.path or default_path(args.out)
+    print(write_results(args.out, path, force=args.force))
+    print(f"wrote {path}", file=sys.stderr)
     return 0
 
 
 def _train(args):
-    import jax
-    import numpy as np
+    from lepjax.experiments import train_run
+    from lepjax.io import check_writable, run_metadata
+    from lepjax.runtime.progress import Progress
 
-    from lepjax import envs, sharding
-    from lepjax.agents import common, ddpg, ppo
-    from lepjax.io import atomic_write_text, run_metadata
-
-    env = envs.make(args.task)
-    kw = dict(total_steps=args.steps, eval_every=args.eval_every, eval_episodes=args.eval_episodes)
-    if args.agent == "ppo":
-        cfg = ppo.make_config("baselines", **kw)
-        hp = ppo.make_hparams(cfg)
-    else:
-        cfg = ddpg.make_config("baselines", exploration=args.noise, replay_capacity=min(args.steps, 1_000_000),
-                               num_envs=args.num_envs, **kw)
-        hp = ddpg.make_hparams(cfg, noise={"sigma": args.sigma} if args.noise not in ("param_noise",) else None)
-    agent = ppo if args.agent == "ppo" else ddpg
-    trainer = agent.make_train(cfg, env)
-    lanes = args.lanes
-    inst = jax.vmap(env.sample_params)(jax.random.split(jax.random.key(args.instance_seed), lanes))
-    keys = jax.random.split(jax.random.key(args.seed), lanes)
-    hps = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (lanes,) + np.shape(x)), hp)
-    init = sharding.lane_parallel(trainer.init)
-    chunk = sharding.lane_parallel(trainer.train_chunk, static_argnums=1)
-    state = init(keys, inst, hps)
-    per = cfg.cycles_per_eval
-    from lepjax.lep.pipeline import _progress
-
-    t0 = time.time()
-    for _ in _progress(range(cfg.n_evals), cfg.n_evals, f"{args.agent} {args.task} ({lanes} lanes)", True):
-        state, _m = chunk(state, per)
-    curve = np.asarray(state.curve) / (env.episode_length if hasattr(env, "episode_length") else 1)
-    out = Path(args.out)
-    common.save_state(out / "params.npz", agent.params_of(state))
-    meta = run_metadata(vars(args))
-    meta["seconds"] = time.time() - t0
-    atomic_write_text(out / "curves.json", json.dumps({"meta": meta, "eval_steps": trainer.eval_steps.tolist(),
-                                                       "curve_normalised": curve.tolist()}, indent=1))
-    print("final normalised return per lane:", np.round(curve[:, -1], 3).tolist(), f"-> {out}")
+    out = check_writable(args.out)
+    a = train_run.TrainArgs(**{f: getattr(args, f) for f in train_run.TrainArgs.__dataclass_fields__})
+    setup = train_run.make_setup(a)  # flags checked together here, before anything compiles
+    with Progress() as progress:
+        result = train_run.train(setup, out, run_metadata(vars(args)), progress)
+    print("final normalised return per lane:", [round(float(x), 3) for x in result["final"]], f"-> {out}")
     return 0
 
 
 def _fit_lep(args):
+    from lepjax.io import check_writable
     from lepjax.lep import pipeline
 
+    check_writable(args.out)
     result = pipeline.run_pipeline(pipeline.preset(args.preset), args.out, until=args.until)
     print(pipeline.stage_table(result))
     return 0
@@ -186,19 +174,20 @@ def _bench(args):
 
     from lepjax import sharding
     from lepjax.experiments import bench
-    from lepjax.io import atomic_write_text, run_metadata
+    from lepjax.io import atomic_write_text, check_writable, run_metadata
 
     what = args.what or (["runs"] if args.runs else ["env", "train"])
     bad = sorted(set(what) - {"env", "train", "runs"})
     if bad:
         raise ValueError(f"bench: unknown part(s) {bad}; valid: env, train, runs")
+    if "runs" in what and not args.runs:
+        raise ValueError("bench runs: give --runs DIR (a reproduce --out folder or a run directory)")
+    if args.json:
+        check_writable(args.json, "--json", kind="file")
     dev = sharding.device_summary()
-    device = f"{dev['platform']}: {dev['device_count']} x {dev['device_kinds'][0]}; jax {jax.__version__}"
-    print(device, flush=True)
+    print(f"{dev['platform']}: {dev['device_count']} x {dev['device_kinds'][0]}; jax {jax.__version__}", flush=True)
     doc = {"meta": run_metadata(vars(args)), "device": dev}
     if "runs" in what:
-        if not args.runs:
-            raise ValueError("bench runs: give --runs DIR (a reproduce --out folder or a run directory)")
         doc["runs"] = bench.run_times(args.runs)
         print(bench.runs_table(doc["runs"]), flush=True)
     if "env" in what:
@@ -221,79 +210,173 @@ def _bench(args):
     return 0
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="lepjax", description="Learning to Explore (Bogdanovic & Righetti 2019) in JAX")
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    d = sub.add_parser("demo", help="scripted controllers on every KUKA task, scores vs thresholds, a figure")
-    d.add_argument("--instances", type=int, default=2)
-    d.add_argument("--tasks", nargs="*", default=["reach", "force", "circle", "circle_force"])
-    d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--out", default="runs/demo")
-    r = sub.add_parser("reproduce", help="run a paper figure (resumable), write its figure and table")
+def _render(args):
+    from lepjax import render
+    from lepjax.io import check_writable
+
+    render.check_video_path(args.out)
+    check_writable(args.out, "--out", kind="file")
+    path = render.render_command(args)
+    print(f"wrote {path}")
+    return 0
+
+
+# --------------------------------------------------------------------------- parser
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every subcommand (tests check that each option has a help text)."""
+    ap = _Parser(prog="lepjax", formatter_class=_Formatter,
+                 description="Learning to Explore in Motion and Interaction Tasks (Bogdanovic & Righetti 2019) "
+                             "in JAX + MuJoCo MJX.\n\nPresets: " + PRESET_HELP)
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND", parser_class=_Parser)
+
+    def command(name, help_text):
+        return sub.add_parser(name, help=help_text, description=help_text, formatter_class=_Formatter)
+
+    r = command("reproduce", "run a paper figure (resumable: the same command continues an interrupted run), "
+                "write its figure, table and statistics")
     r.add_argument("fig", help="fig1, fig3, fig4, fig5, fig6, fig7 or all")
-    r.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"])
-    r.add_argument("--out", default=None, help="default runs/<preset>")
+    r.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"], help=PRESET_HELP)
+    r.add_argument("--out", default=None, help="output folder (default: runs/<preset>)")
     r.add_argument("--merge-groups", "--merge-noise-groups", dest="merge_noise_groups", action="store_true",
                    help="train the DDPG Gaussian / OU / pink groups as one program, and the DDPG + LEP groups "
                         "as another (faster on a GPU; float rounding then differs from separate programs, "
                         "so long runs give other numbers)")
     r.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                    help="override fields of the figure's config (lepjax.experiments.compare.CompareConfig), "
-                        "e.g. --set ddpg_num_envs=8 ddpg_train_steps=100 gaussian=0.1,0.2")
-    p = sub.add_parser("plot", help="figure + table again from a run's saved data")
-    p.add_argument("fig")
-    p.add_argument("--out", default="runs/quick")
-    q = sub.add_parser("results", help="RESULTS.md: the paper's claims beside ours, from stored run data")
-    q.add_argument("--out", default="runs/paper", help="the reproduce --out folder")
-    q.add_argument("--path", default="RESULTS.md")
-    t = sub.add_parser("train", help="train lanes of one agent on one task")
-    t.add_argument("--agent", default="ddpg", choices=["ddpg", "ppo"])
-    t.add_argument("--task", default="reach")
-    t.add_argument("--noise", default="gaussian")
-    t.add_argument("--sigma", type=float, default=0.2)
-    t.add_argument("--lanes", type=int, default=2)
-    t.add_argument("--steps", type=int, default=51_200)
-    t.add_argument("--eval-every", type=int, default=51_200)
-    t.add_argument("--eval-episodes", type=int, default=2)
-    t.add_argument("--num-envs", type=int, default=1, help="DDPG: envs per lane stepped together")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--instance-seed", type=int, default=0)
-    t.add_argument("--out", default="runs/train")
-    f = sub.add_parser("fit-lep", help="the continuous-learning pipeline up to LEP1 or LEP2")
-    f.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"])
-    f.add_argument("--until", default="lep2", choices=["lep1", "lep2"])
-    f.add_argument("--out", default="runs/continual")
-    b = sub.add_parser("bench", help="what BENCHMARKS.md quotes: env steps/s (vs bare MJX), training "
-                       "steps/s per algorithm, compile s, peak memory; wall times of stored runs")
-    b.add_argument("what", nargs="*", help="env, train, runs (default: env train; runs alone with --runs)")
-    b.add_argument("--task", default="force")
-    b.add_argument("--lanes", type=int, nargs="+", default=[1, 16], help="batch sizes / lane counts")
-    b.add_argument("--steps", type=int, default=100, help="env control steps per timed call")
-    b.add_argument("--repeats", type=int, default=2, help="timed calls after a warm-up (median)")
+                        "e.g. --set ddpg_num_envs=8 gaussian=0.1,0.2; pipeline.FIELD=VALUE for the LEP's pipeline")
+
+    p = command("plot", "figure + table again from a run's saved data (no training)")
+    p.add_argument("fig", help="fig1, fig3, fig4, fig5, fig6, fig7 or all")
+    p.add_argument("--out", default="runs/quick", help="the --out folder of the lepjax reproduce run")
+
+    q = command("results", "RESULTS.md: the paper's claims beside ours, from a reproduce run's stored data")
+    q.add_argument("--out", default="runs/quick", help="the --out folder of lepjax reproduce")
+    q.add_argument("--path", default=None, help="the file to write (default: <out>/RESULTS.md); an existing file "
+                   "is not replaced by one that holds fewer results unless --force")
+    q.add_argument("--force", action="store_true", help="replace --path even if it loses results")
+
+    t = command("train", "train lanes (seeds x task instances) of one agent on one task; writes params.npz "
+                "and curves.json")
+    t.add_argument("--agent", default="ddpg", choices=["ddpg", "ppo"], help="the algorithm")
+    t.add_argument("--task", default="reach", choices=list(TASKS), help="the KUKA task")
+    t.add_argument("--noise", default="gaussian", choices=_noise_names(), help="DDPG's exploration process")
+    t.add_argument("--sigma", type=nonnegative_float, default=0.2,
+                   help="DDPG noise scale (action units; not used by param_noise)")
+    t.add_argument("--lanes", type=positive_int, default=2, help="independent runs, one task instance each")
+    t.add_argument("--steps", type=positive_int, default=51_200, help="env steps per lane (a multiple of --eval-every)")
+    t.add_argument("--eval-every", type=positive_int, default=51_200,
+                   help="env steps between noise-free evaluations (DDPG: a multiple of 100 x --num-envs; "
+                        "PPO: of 2048)")
+    t.add_argument("--eval-episodes", type=positive_int, default=2, help="episodes per evaluation")
+    t.add_argument("--num-envs", type=positive_int, default=1, help="DDPG: envs per lane stepped together")
+    t.add_argument("--seed", type=int, default=0, help="seed of the lanes' training keys")
+    t.add_argument("--instance-seed", type=int, default=0, help="seed of the task instances")
+    t.add_argument("--out", default="runs/train", help="output folder")
+
+    f = command("fit-lep", "the continuous-learning pipeline up to LEP1 or LEP2 (resumable)")
+    f.add_argument("--preset", default="quick", choices=["tiny", "quick", "paper"], help=PRESET_HELP)
+    f.add_argument("--until", default="lep2", choices=["lep1", "lep2"], help="the last stage to run")
+    f.add_argument("--out", default="runs/continual", help="output folder")
+
+    b = command("bench", "what BENCHMARKS.md quotes: env steps/s (vs bare MJX), training steps/s per "
+                "algorithm, compile s, peak memory; wall times of stored runs")
+    b.add_argument("what", nargs="*", default=[], metavar="PART",
+                   help="parts to run, of env, train, runs (default: env train; runs alone when --runs is given)")
+    b.add_argument("--task", default="force", choices=list(TASKS), help="the KUKA task")
+    b.add_argument("--lanes", type=positive_int, nargs="+", default=[1, 16], help="batch sizes / lane counts")
+    b.add_argument("--steps", type=positive_int, default=100, help="env control steps per timed call")
+    b.add_argument("--repeats", type=positive_int, default=2, help="timed calls after a warm-up (median)")
     b.add_argument("--agents", nargs="+", default=["ddpg", "ppo"], choices=["ddpg", "ppo", "lep"],
                    help="lep: DDPG + an LEP (window --lep-h)")
-    b.add_argument("--num-envs", type=int, default=1, help="envs per lane (DDPG, PPO)")
-    b.add_argument("--train-steps", type=int, default=50, help="DDPG gradient steps per 100-step cycle")
-    b.add_argument("--ddpg-cycles", type=int, default=10, help="DDPG cycles per timed chunk")
-    b.add_argument("--replay", type=int, default=100_000, help="DDPG replay capacity per lane")
-    b.add_argument("--eval-episodes", type=int, default=1, help="evaluation episodes per chunk")
-    b.add_argument("--lep-h", type=int, default=10)
+    b.add_argument("--num-envs", type=positive_int, default=1, help="envs per lane (DDPG, PPO)")
+    b.add_argument("--train-steps", type=positive_int, default=50, help="DDPG gradient steps per 100-step cycle")
+    b.add_argument("--ddpg-cycles", type=positive_int, default=10, help="DDPG cycles per timed chunk")
+    b.add_argument("--replay", type=positive_int, default=100_000, help="DDPG replay capacity per lane")
+    b.add_argument("--eval-episodes", type=positive_int, default=1, help="evaluation episodes per chunk")
+    b.add_argument("--lep-h", type=positive_int, default=10, help="LEP window (steps between LSTM resets)")
     b.add_argument("--runs", default=None, help="a reproduce --out folder: wall time etc. of its stored runs")
-    b.add_argument("--json", default=None, help="also write every row here (atomically), with metadata")
-    args = ap.parse_args(argv)
+    b.add_argument("--json", default=None, help="also write every row to this file (atomically), with metadata")
+
+    d = command("demo", "scripted controllers on every KUKA task (full and partial modes), scores against "
+                "the frozen thresholds, a figure")
+    d.add_argument("--instances", type=positive_int, default=2, help="random task instances per task")
+    d.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS), help="tasks to run")
+    d.add_argument("--seed", type=int, default=0, help="seed of the instances and rollouts")
+    d.add_argument("--out", default="runs/demo", help="output folder (scores.json, scripted.png)")
+
+    from lepjax.render import add_render_arguments  # noqa: PLC0415  (its options live with the renderer)
+
+    add_render_arguments(command("render", "a GIF or MP4 of one episode: a trained policy (--run), a scripted "
+                                 "controller (--scripted MODE) or an LEP sample (--lep FILE), with the goal, "
+                                 "circle and contact force drawn in"), positive_int)
+    return ap
+
+
+HANDLERS = {"demo": _demo, "reproduce": _reproduce, "plot": _plot, "train": _train, "fit-lep": _fit_lep,
+            "bench": _bench, "results": _results, "render": _render}
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
     import os
 
     from lepjax import _config
 
     if not os.environ.get("LEPJAX_CACHE_DIR"):  # compiled programs are kept between invocations
         _config.enable_cache(_config.DEFAULT_CLI_CACHE)
-    handlers = {"demo": _demo, "reproduce": _reproduce, "plot": _plot, "train": _train, "fit-lep": _fit_lep,
-                "bench": _bench, "results": _results}
+    prog = f"lepjax {args.cmd}"
     try:
-        return handlers[args.cmd](args)
-    except ValueError as e:  # bad input: a clear message, no traceback
-        print(f"lepjax {args.cmd}: error: {e}", file=sys.stderr)
+        return HANDLERS[args.cmd](args)
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted; {ON_INTERRUPT.get(args.cmd, 'nothing was written: run it again')}",
+              file=sys.stderr)
+        return 130
+    except DAMAGED_FILE_ERRORS as e:  # a read that does not go through lepjax.io.read_json / load_npz yet
+        print(f"{prog}: error: {damaged_file_message(e)}", file=sys.stderr)
         return 2
+    except (ValueError, OSError) as e:  # bad input (UserError is a ValueError), unwritable / damaged files
+        print(f"{prog}: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+
+
+def _damaged_file_errors():
+    import zipfile
+    import zlib
+
+    return (json.JSONDecodeError, zipfile.BadZipFile, zlib.error, EOFError)
+
+
+DAMAGED_FILE_ERRORS = _damaged_file_errors()
+
+
+def damaged_file_message(e: BaseException) -> str:
+    """One line for a damaged stored file read without ``lepjax.io``'s checked readers: the file (the
+    innermost lepjax frame's local .json / .npz path, the kind the error fits) and where it was read."""
+    root = Path(__file__).resolve().parent
+    suffix = ".json" if isinstance(e, json.JSONDecodeError) else ".npz"
+    where, named, tb = None, None, e.__traceback__
+    while tb is not None:
+        code = Path(tb.tb_frame.f_code.co_filename).resolve()
+        if root in code.parents:
+            where = f"{code.relative_to(root.parent)}:{tb.tb_lineno}"
+            paths = [v for v in tb.tb_frame.f_locals.values()
+                     if isinstance(v, (str, Path)) and str(v).endswith(suffix)]
+            named = paths[-1] if paths else named
+        tb = tb.tb_next
+    what = f"stored file {named}" if named else f"a stored {suffix} file"
+    return (f"{what} is truncated or corrupt ({type(e).__name__}: {_one_line(e)}; read at {where}); delete it and "
+            "rerun the same command (finished work is kept; that part is computed again)")
+
+
+def _one_line(e: BaseException) -> str:
+    """The message of ``e`` on one line (an OSError with its file name and errno text)."""
+    if isinstance(e, OSError) and e.strerror:
+        text = f"{e.filename}: {e.strerror}" if e.filename else e.strerror
+        text += "; check that the path exists and is writable, and that the disk has room"
+    else:
+        text = str(e) or type(e).__name__
+    return " ".join(text.split())
 
 
 if __name__ == "__main__":
