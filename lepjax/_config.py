@@ -8,8 +8,21 @@
 * float32 matmuls at full precision: RL is known to break under TF32 on GPUs (SPEC.md section 4).
 * ``LEPJAX_CACHE_DIR`` (optional): a persistent compilation cache; tests and benchmarks set it, and
   the ``lepjax`` command uses ``DEFAULT_CLI_CACHE`` when it is unset.
+* Host devices: XLA:CPU runs one program on about one core, so lepjax asks for one CPU device per
+  usable core (``--xla_force_host_platform_device_count``) and ``lepjax.sharding`` spreads the lanes
+  over them. ``LEPJAX_HOST_DEVICES=N`` sets the count (1: jax's default); a count already in
+  ``XLA_FLAGS`` wins. GPU runs are unaffected (the lanes go to the default backend's devices).
+* mujoco-mjx prints "Failed to import warp: No module named 'warp'" (and the same for mujoco_warp)
+  on import when the optional NVIDIA Warp backend is absent; lepjax does not use it, so exactly these
+  two lines are dropped (any other output of that import, and any other warp failure, still shows).
 """
+import contextlib
+import importlib.abc
+import importlib.util
+import io
 import os
+import re
+import sys
 from importlib import metadata
 
 
@@ -23,6 +36,67 @@ def _jaxlib_version() -> tuple:
 _CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
 if _jaxlib_version() < (0, 11) and _CPU_FLAG.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _CPU_FLAG).strip()
+
+_HOST_FLAG = "--xla_force_host_platform_device_count"
+
+
+def host_device_count(environ=os.environ) -> int:
+    """CPU devices lepjax asks XLA for: ``LEPJAX_HOST_DEVICES`` if set, else the cores this process
+    may run on (``os.sched_getaffinity``; ``os.cpu_count`` where that does not exist). A value that is
+    not a positive int is reported on stderr in one line and 1 is used."""
+    text = environ.get("LEPJAX_HOST_DEVICES", "").strip()
+    if text:
+        n = int(text) if text.isdigit() else 0
+        if n >= 1:
+            return n
+        sys.stderr.write(f"lepjax: LEPJAX_HOST_DEVICES={text!r} is not a positive int; using 1 CPU device "
+                         "(unset it to use every core, or give e.g. 2)\n")
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, cores or 1)
+
+
+def xla_flags_with_host_devices(flags: str, n: int) -> str:
+    """``flags`` (an XLA_FLAGS value) with ``--xla_force_host_platform_device_count=n`` added, unless
+    it already names a count or ``n`` is 1 (jax's default)."""
+    if _HOST_FLAG in flags or n == 1:
+        return flags
+    return (flags + f" {_HOST_FLAG}={n}").strip()
+
+
+os.environ["XLA_FLAGS"] = xla_flags_with_host_devices(os.environ.get("XLA_FLAGS", ""), host_device_count())
+
+# mujoco-mjx's two lines when the optional Warp package is absent (mujoco/mjx/warp/__init__.py).
+WARP_ABSENT = re.compile(r"^Failed to import (warp|mujoco_warp): No module named 'warp'$")
+
+
+class _QuietWarpImport(importlib.abc.MetaPathFinder):
+    """Imports ``mujoco.mjx.warp`` with its stdout filtered through WARP_ABSENT (once, then gone)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "mujoco.mjx.warp":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.loader is None:
+            return spec
+        run = spec.loader.exec_module
+
+        def exec_module(module):
+            buf = io.StringIO()
+            try:
+                with contextlib.redirect_stdout(buf):
+                    run(module)
+            finally:
+                kept = [ln for ln in buf.getvalue().splitlines(keepends=True) if not WARP_ABSENT.match(ln.rstrip("\n"))]
+                sys.stdout.write("".join(kept))
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+
+if "mujoco.mjx.warp" not in sys.modules:
+    sys.meta_path.insert(0, _QuietWarpImport())
 
 import jax  # noqa: E402
 
