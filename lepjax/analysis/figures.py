@@ -19,6 +19,10 @@ DPI = 150  # print-quality PNG at single-column width without multi-MB files
 FILL_ALPHA = 0.25  # transparency of spread/CI bands: overlapping bands of 3-4 methods stay readable
 HIST_BINS = 20  # final-return histograms: ~50 runs per method gives a few runs per bin
 BANDS = {"iqr": "25-75 %", "std": "± std", "instance_std": "± instance std", "seed_std": "± seed std"}
+# Below this many runs a quantile band is two or three curves' envelope, not a spread: the runs are
+# drawn one by one instead (ours).
+MIN_RUNS_FOR_BAND = 5
+RUN_ALPHA = 0.35  # individual runs drawn thin and faint under the mean
 
 
 def pyplot():
@@ -36,12 +40,14 @@ def subplots(*args, **kwargs):
 
 
 def plot_learning_curves(ax, steps, curves_by_method: dict, thr=None, strata=None, band: str = "iqr",
-                         stay: int = 1) -> dict:
-    """Mean learning curve per method with a shaded band, the threshold line and a vertical dashed line
-    where each mean curve crosses it (paper Figs 3-7).
+                         stay: int = 1, references: dict = None, min_runs_for_band: int = MIN_RUNS_FOR_BAND) -> dict:
+    """Mean learning curve per method with a shaded band, the threshold line (its value in the legend)
+    and a vertical dashed line where each mean curve crosses it (paper Figs 3-7).
 
     curves_by_method: {name: returns (R, G)}; strata: (R,) ids or {name: (R,)} (needed for the
-    "instance_std"/"seed_std" bands); band: one of BANDS (named in the legend). Returns {name: crossing
+    "instance_std"/"seed_std" bands); band: one of BANDS (named in the legend); a method with fewer
+    than ``min_runs_for_band`` runs gets its runs drawn one by one instead of a band. references:
+    {label: value} horizontal reference lines (e.g. the zero-action return). Returns {name: crossing
     step or inf}.
     """
     if band not in BANDS:
@@ -53,19 +59,25 @@ def plot_learning_curves(ax, steps, curves_by_method: dict, thr=None, strata=Non
         if band in ("instance_std", "seed_std") and st is None:
             raise ValueError(f"band={band!r} needs strata for method {name!r}")
         sp = mean_and_spread(r, st)
-        if band == "iqr":
-            lo, hi = sp.q25, sp.q75
+        if r.shape[0] < min_runs_for_band:
+            (line,) = ax.plot(s, sp.mean, label=f"{name} (mean of {r.shape[0]}; thin: each run)")
+            ax.plot(s, r.T, color=line.get_color(), alpha=RUN_ALPHA, linewidth=0.8)
         else:
-            w = {"std": sp.std, "instance_std": sp.instance_std, "seed_std": sp.seed_std}[band]
-            lo, hi = sp.mean - w, sp.mean + w
-        (line,) = ax.plot(s, sp.mean, label=f"{name} (mean, {BANDS[band]})")
-        ax.fill_between(s, lo, hi, color=line.get_color(), alpha=FILL_ALPHA, linewidth=0)
+            if band == "iqr":
+                lo, hi = sp.q25, sp.q75
+            else:
+                w = {"std": sp.std, "instance_std": sp.instance_std, "seed_std": sp.seed_std}[band]
+                lo, hi = sp.mean - w, sp.mean + w
+            (line,) = ax.plot(s, sp.mean, label=f"{name} (mean, {BANDS[band]}, {r.shape[0]} runs)")
+            ax.fill_between(s, lo, hi, color=line.get_color(), alpha=FILL_ALPHA, linewidth=0)
         if thr is not None:
             crossings[name] = mean_curve_crossing(s, r, thr, stay=stay)
             if np.isfinite(crossings[name]):
                 ax.axvline(crossings[name], color=line.get_color(), linestyle="--", linewidth=1)
     if thr is not None:
-        ax.axhline(thr, color="k", linestyle=":", linewidth=1, label="success threshold")
+        ax.axhline(thr, color="k", linestyle=":", linewidth=1, label=f"success threshold {thr:.2f}")
+    for label, value in (references or {}).items():
+        ax.axhline(value, color="0.45", linestyle="-.", linewidth=1, label=f"{label} {value:.2f}")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("normalised evaluation return")
     ax.legend(fontsize="small")
@@ -82,7 +94,7 @@ def plot_final_distributions(ax, finals_by_method: dict, thr=None, bins: int = H
         for name, v in data.items():
             ax.hist(v, bins=edges, histtype="stepfilled", alpha=FILL_ALPHA * 2, label=f"{name} (n={v.size})")
         if thr is not None:
-            ax.axvline(thr, color="k", linestyle=":", linewidth=1, label="success threshold")
+            ax.axvline(thr, color="k", linestyle=":", linewidth=1, label=f"success threshold {thr:.2f}")
         ax.set_xlabel("final normalised return")
         ax.set_ylabel("runs")
         ax.legend(fontsize="small")
@@ -182,5 +194,5 @@ def save_figure(fig, path, dpi: int = DPI) -> Path:
     return path
 
 
-__all__ = ["pyplot", "subplots", "plot_learning_curves", "plot_final_distributions",
+__all__ = ["MIN_RUNS_FOR_BAND", "pyplot", "subplots", "plot_learning_curves", "plot_final_distributions",
            "plot_performance_profiles", "plot_survival", "plot_circular_panels", "save_figure"]

@@ -146,7 +146,9 @@ def plot(fig: str, out="runs") -> dict:
     d = run_dir(fig, out)
     if fig == "fig1":
         return {"paths": [str(p) for p in _fig1().plot(d)]}
-    return report.report(d, fig, compare.load_groups(d))
+    if not d.is_dir():
+        raise ValueError(f"plot: no run directory {d}; run `lepjax reproduce {fig}` with this --out first")
+    return report.report(d, fig, report.load_groups(d))
 
 
 def script_main(fig: str, argv=None) -> int:

@@ -8,6 +8,11 @@ crossing, per-run time-to-threshold (3 evaluations above, censored at the last s
 Kaplan-Meier median and restricted mean time (tau = the last grid step), IQM of the final return with
 a stratified bootstrap CI, and for LEP against the best DDPG: the RMST speed-up and the probability of
 improvement of the final return, both with stratified (by instance) bootstrap 95 % CIs.
+
+The figure's title names the task, the preset and the runs per method; it shows the threshold with its
+value and, as a reference, the normalised return of doing nothing (zero action,
+``lepjax.experiments.zero_action``). With fewer than ``figures.MIN_RUNS_FOR_BAND`` runs a method's
+runs are drawn one by one instead of a quantile band.
 """
 import json
 from pathlib import Path
@@ -15,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from lepjax import analysis as A
-from lepjax.io import atomic_write_text
+from lepjax.io import atomic_write_text, load_npz, read_json
 
 N_BOOT = 2000  # bootstrap resamples per CI (rliable's default for its profiles, lepjax.analysis)
 
@@ -101,8 +106,40 @@ def table(rows: dict, thr: float) -> str:
     return "\n".join(lines) + "\n"
 
 
-def report(run_dir, fig: str, groups: dict, *, seed: int = 0) -> dict:
-    """Write ``<fig>_table.md``, ``<fig>_stats.json`` and ``<fig>.png`` into ``run_dir``."""
+def load_groups(run_dir) -> dict:
+    """{group: dict of arrays} of the finished groups in ``run_dir`` (``groups/*.npz`` but the
+    ``*_params`` files), each read through ``lepjax.io.load_npz``: a damaged file is named, with the fix."""
+    out = {}
+    for p in sorted((Path(run_dir) / "groups").glob("*.npz")):
+        if p.stem.endswith("_params"):
+            continue
+        out[p.stem] = load_npz(p, "group curves", "delete {path} and rerun the same lepjax reproduce command to "
+                               "retrain that group")
+    return out
+
+
+def run_preset(run_dir) -> str:
+    """The preset recorded in ``run_dir/config.json`` ("?" when the run has none)."""
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        return "?"
+    doc = read_json(path, "run config", "rerun the lepjax reproduce command that made the run (it rewrites {path})")
+    return str(doc.get("config", {}).get("preset", "?"))
+
+
+def figure_title(fig: str, task: str, preset: str, meths: dict) -> str:
+    """"fig3: reach task, quick preset, 2 runs per method" (or "2-6 runs" when methods differ)."""
+    runs = sorted({int(c.shape[0]) for c, _ in meths.values()})
+    n = f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}"
+    return f"{fig}: {task} task, {preset} preset, {n} run{'s' if runs[-1] != 1 else ''} per method"
+
+
+def report(run_dir, fig: str, groups: dict, *, seed: int = 0, zero_action: float = None) -> dict:
+    """Write ``<fig>_table.md``, ``<fig>_stats.json`` and ``<fig>.png`` into ``run_dir``. ``zero_action``:
+    the reference line's value (default: ``zero_action_return`` of the figure's task, cached)."""
+    from lepjax.experiments.compare import FIG_TASK
+    from lepjax.experiments.zero_action import zero_action_return
+
     run_dir = Path(run_dir)
     if not groups:
         raise ValueError(f"report: no finished groups in {run_dir}")
@@ -111,21 +148,23 @@ def report(run_dir, fig: str, groups: dict, *, seed: int = 0) -> dict:
     pooled = fig == "fig7"
     meths = methods(groups, pooled=pooled)
     rows = statistics(steps, meths, thr, seed)
+    task = FIG_TASK[fig][0]
+    zero = zero_action_return(task) if zero_action is None else float(zero_action)
     atomic_write_text(run_dir / f"{fig}_table.md", table(rows, thr))
     atomic_write_text(run_dir / f"{fig}_stats.json", json.dumps(rows, indent=1, default=float))
-    _figure(run_dir / f"{fig}.png", fig, steps, meths, thr)
+    _figure(run_dir / f"{fig}.png", fig, steps, meths, thr, figure_title(fig, task, run_preset(run_dir), meths), zero)
     return rows
 
 
-def _figure(path, fig, steps, meths, thr):
+def _figure(path, fig, steps, meths, thr, title, zero_action):
     from lepjax.analysis import figures as F
 
     n = 2 if fig in ("fig6", "fig7") else 1
-    f, axes = F.subplots(1, n, figsize=(6.5 * n, 4.2), squeeze=False)
+    f, axes = F.subplots(1, n, figsize=(6.5 * n, 4.4), squeeze=False)
     ax = axes[0, 0]
     F.plot_learning_curves(ax, steps, {k: c for k, (c, _) in meths.items()}, thr=thr,
-                           strata=None, band="iqr")
-    ax.set_title(f"{fig}: noise-free evaluation (normalised return)")
+                           strata=None, band="iqr", references={"zero action (do nothing)": zero_action})
+    ax.set_title(f"{title}\nnoise-free evaluation (normalised return)", fontsize=10)
     if n == 2:
         F.plot_final_distributions(axes[0, 1], {k: A.final_returns(c) for k, (c, _) in meths.items()}, thr=thr)
         axes[0, 1].set_title("final-return distribution")
@@ -134,4 +173,4 @@ def _figure(path, fig, steps, meths, thr):
     F.pyplot().close(f)
 
 
-__all__ = ["methods", "statistics", "table", "report", "N_BOOT"]
+__all__ = ["methods", "statistics", "table", "report", "load_groups", "run_preset", "figure_title", "N_BOOT"]
