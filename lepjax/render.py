@@ -28,8 +28,9 @@ VIDEO_SUFFIXES = (".gif", ".mp4")
 FORCE_ARROW_M_PER_N = 0.02  # ours: 2 cm of arrow per newton (F* in [5, 15] N -> 10-30 cm); longer arrows are capped
 FORCE_ARROW_MAX_M = 0.40  # ours: impact spikes (~300 N) would cross the whole picture
 CIRCLE_MARKERS = 48  # spheres drawn on the circle
-# Free camera looking at the workspace in front of the robot (the goal boxes, kuka_constants).
-CAMERA = dict(lookat=(0.5, 0.0, 0.3), distance=1.45, azimuth=150.0, elevation=-20.0)
+# Free camera looking at a point LOOKAT_ABOVE_M above the goal / circle centre, the robot base behind it.
+CAMERA = dict(distance=1.15, azimuth=150.0, elevation=-20.0)
+LOOKAT_ABOVE_M = 0.2
 # The force arrows stand beside the tip (along +y), not through the tool: measured, then target.
 ARROW_OFFSETS_M = ((0.0, 0.05, 0.0), (0.0, 0.09, 0.0))
 GREEN, BLUE, RED, GREY = (0.1, 0.8, 0.2, 0.9), (0.2, 0.4, 1.0, 0.6), (0.9, 0.1, 0.1, 1.0), (0.2, 0.2, 0.2, 0.8)
@@ -216,8 +217,9 @@ def render_frames(traj: Trajectory, width: int = 480, height: int = 360, every: 
         raise UserError(f"render: no OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}: "
                         f"{type(e).__name__}: {e}); try MUJOCO_GL=egl or MUJOCO_GL=osmesa") from None
     cam = mujoco.MjvCamera()
-    cam.lookat[:], cam.distance, cam.azimuth, cam.elevation = (CAMERA["lookat"], CAMERA["distance"],
-                                                               CAMERA["azimuth"], CAMERA["elevation"])
+    target = np.asarray(traj.params.goal if traj.task in ("reach", "force") else traj.params.center, float)
+    cam.lookat[:] = target + np.array([0.0, 0.0, LOOKAT_ABOVE_M])
+    cam.distance, cam.azimuth, cam.elevation = CAMERA["distance"], CAMERA["azimuth"], CAMERA["elevation"]
     frames = []
     try:
         for i in range(0, len(traj.qpos), every):

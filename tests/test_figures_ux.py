@@ -82,7 +82,9 @@ def test_demo_force_axis_shows_tracking_with_spikes_marked():
               "reach": {"params": params, "modes": {"full": _mode(np.zeros(n))}}}
     fig = demo.demo_figure(curves)
     ax = fig.axes[4]  # row 3, column 1: force
-    assert ax.get_ylim()[1] == pytest.approx(demo.FORCE_AXIS_FACTOR * 10.0)
+    top = demo.FORCE_AXIS_FACTOR * 10.0
+    assert top < ax.get_ylim()[1] < 1.2 * top  # the tracking range, not the 312 N spike
+    assert max(line.get_ydata().max() for line in ax.lines if line.get_label().startswith("F_z")) == pytest.approx(top)
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "F_z, full" in labels and "F_z, light" in labels and "F* = 10.0 N (target)" in labels
     assert any(lbl.startswith("spike above 25 N") for lbl in labels)

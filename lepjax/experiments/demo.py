@@ -131,18 +131,21 @@ def demo_figure(curves: dict):
             t = np.arange(len(m["force"])) * CONTROL_DT
             fz = m["force"][:, 2]
             (line,) = ax.plot(t, np.minimum(fz, top), label=f"F_z, {name}", **_style(name))
-            for ts, peak in spikes_above(t, fz, top):
+            spikes = spikes_above(t, fz, top)
+            for ts, _ in spikes:
                 ax.plot(ts, top, "^", color=line.get_color(), ms=6, clip_on=False,
-                        label=None if marked else f"spike above {top:.0f} N (peak value)")
-                ax.annotate(f"{peak:.0f} N", (ts, top), textcoords="offset points", xytext=(3, -10), fontsize=6,
-                            color=line.get_color())
+                        label=None if marked else f"spike above {top:.0f} N (largest per mode labelled)")
                 marked = True
+            if spikes:  # the largest spike of each mode gets its value
+                ts, peak = max(spikes, key=lambda sp: sp[1])
+                ax.annotate(f"{peak:.0f} N", (ts, top), textcoords="offset points", xytext=(2, 4), fontsize=6,
+                            color=line.get_color())
         ax.axhline(target, color="k", ls="--", lw=1.2, label=f"F* = {target:.1f} N (target)")
-        ax.set_ylim(-0.5, top)
+        ax.set_ylim(-0.5, top * 1.12)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("contact force F_z [N]")
-        ax.set_title(f"{task}: force tracking (axis cut at {top:.0f} N)", fontsize=9)
-        ax.legend(fontsize=6, ncol=2)
+        ax.set_title(f"{task}: force tracking (cut at {top:.0f} N)", fontsize=9)
+        ax.legend(fontsize=6, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     fig.tight_layout()
     return fig
 
