@@ -1,4 +1,7 @@
-"""The notebooks under ``notebooks/`` run top to bottom and are stored clean, so they cannot rot.
+"""The notebooks under ``notebooks/`` run top to bottom, so they cannot rot, and are stored with the
+outputs of one real (small, non-TINY) run top to bottom, so they read in a browser without running
+(refresh them with ``jupyter nbconvert --to notebook --execute --inplace notebooks/tour.ipynb``, the
+``notebook`` extra).
 
 No jupyter needed: each notebook's code cells are concatenated in order (IPython magics, lines starting
 with ``%`` or ``!``, are dropped) and exec'd in one fresh namespace in a subprocess, with
@@ -22,6 +25,7 @@ EXPECTED_FILES = {
                    "ddpg_lanes_state.npz"],
 }
 TIMEOUT_S = 1200  # a cold compile cache on a slow 2-core CPU; warm it takes a small fraction
+MAX_NOTEBOOK_BYTES = 1_500_000  # stored outputs (a few PNG figures) stay small enough to review
 MARKER = "### lepjax-notebook cell"
 CELL_TYPES = ("code", "markdown", "raw")
 
@@ -70,7 +74,7 @@ def test_notebooks_exist():
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_is_clean_nbformat4(path):
+def test_notebook_is_valid_nbformat4(path):
     nb = json.loads(path.read_text(encoding="utf-8"))  # valid JSON
     assert nb.get("nbformat") == 4, f"{path.name}: nbformat {nb.get('nbformat')!r}, expected 4"
     minor = nb.get("nbformat_minor")
@@ -90,13 +94,27 @@ def test_notebook_is_clean_nbformat4(path):
                 f"{where}: bad id {cid!r}"
             ids.append(cid)
         if cell["cell_type"] == "code":
-            assert cell.get("outputs") == [], f"{where}: stored outputs (clear them before committing)"
-            assert cell.get("execution_count") is None, f"{where}: stored execution_count"
+            assert isinstance(cell.get("outputs"), list), f"{where}: outputs must be a list"
         else:
             assert "outputs" not in cell and "execution_count" not in cell, f"{where}: code-only fields"
     assert len(ids) == len(set(ids)), f"{path.name}: duplicate cell ids"
     for i, source in code_cells(path):  # every code cell is valid Python (magics dropped)
         compile(source, f"<{path.name} cell {i}>", "exec")
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebook_is_stored_with_the_outputs_of_one_real_run(path):
+    nb = json.loads(path.read_text(encoding="utf-8"))
+    assert path.stat().st_size < MAX_NOTEBOOK_BYTES, f"{path.name}: {path.stat().st_size} bytes of outputs"
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    counts = [c.get("execution_count") for c in code]
+    assert counts == list(range(1, len(code) + 1)), f"{path.name}: not run top to bottom in one go: {counts}"
+    outputs = [o for c in code for o in c["outputs"]]
+    assert not [o for o in outputs if o["output_type"] == "error"], f"{path.name}: a stored error"
+    text = "".join("".join(o.get("text", "")) for o in outputs)
+    assert "TINY=False" in text, f"{path.name}: outputs of a TINY (smoke-test) run"
+    assert "/tmp/" not in text, f"{path.name}: outputs name a temporary folder (run it with the default OUT)"
+    assert any("image/png" in o.get("data", {}) for o in outputs), f"{path.name}: no figure in the outputs"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
