@@ -8,10 +8,12 @@
 * float32 matmuls at full precision: RL is known to break under TF32 on GPUs (SPEC.md section 4).
 * ``LEPJAX_CACHE_DIR`` (optional): a persistent compilation cache; tests and benchmarks set it, and
   the ``lepjax`` command uses ``DEFAULT_CLI_CACHE`` when it is unset.
-* Host devices: XLA:CPU runs one program on about one core, so lepjax asks for one CPU device per
-  usable core (``--xla_force_host_platform_device_count``) and ``lepjax.sharding`` spreads the lanes
-  over them. ``LEPJAX_HOST_DEVICES=N`` sets the count (1: jax's default); a count already in
-  ``XLA_FLAGS`` wins. GPU runs are unaffected (the lanes go to the default backend's devices).
+* Host devices: ``LEPJAX_HOST_DEVICES=N`` asks XLA for N CPU devices
+  (``--xla_force_host_platform_device_count``) and ``lepjax.sharding`` spreads the lanes over them;
+  ``auto`` gives one per usable core. A count already in ``XLA_FLAGS`` wins; GPU runs are unaffected
+  (the lanes go to the default backend's devices). The default is DEFAULT_HOST_DEVICES: measured on
+  the 2-core CPU, a DDPG training chunk sharded over 2 CPU devices took 2.1x as long as on one
+  (BENCHMARKS.md, "Lanes over CPU cores"), so spreading is opt-in until that is understood.
 * mujoco-mjx prints "Failed to import warp: No module named 'warp'" (and the same for mujoco_warp)
   on import when the optional NVIDIA Warp backend is absent; lepjax does not use it, so exactly these
   two lines are dropped (any other output of that import, and any other warp failure, still shows).
@@ -40,20 +42,26 @@ if _jaxlib_version() < (0, 11) and _CPU_FLAG.split("=")[0] not in os.environ.get
 _HOST_FLAG = "--xla_force_host_platform_device_count"
 
 
-def host_device_count(environ=os.environ) -> int:
-    """CPU devices lepjax asks XLA for: ``LEPJAX_HOST_DEVICES`` if set, else the cores this process
-    may run on (``os.sched_getaffinity``; ``os.cpu_count`` where that does not exist). A value that is
-    not a positive int is reported on stderr in one line and 1 is used."""
-    text = environ.get("LEPJAX_HOST_DEVICES", "").strip()
-    if text:
-        n = int(text) if text.isdigit() else 0
-        if n >= 1:
-            return n
-        sys.stderr.write(f"lepjax: LEPJAX_HOST_DEVICES={text!r} is not a positive int; using 1 CPU device "
-                         "(unset it to use every core, or give e.g. 2)\n")
-        return 1
+DEFAULT_HOST_DEVICES = "1"  # see the module docstring: 2 CPU devices were slower than 1 on 2 cores
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (``os.sched_getaffinity``; ``os.cpu_count`` elsewhere)."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return max(1, cores or 1)
+
+
+def host_device_count(environ=os.environ) -> int:
+    """CPU devices lepjax asks XLA for: ``LEPJAX_HOST_DEVICES`` (a positive int, or ``auto``: one per
+    usable core), default DEFAULT_HOST_DEVICES. Any other value is reported on stderr in one line and
+    1 is used."""
+    text = (environ.get("LEPJAX_HOST_DEVICES", "").strip() or DEFAULT_HOST_DEVICES).lower()
+    if text == "auto":
+        return usable_cores()
+    if text.isdigit() and int(text) >= 1:
+        return int(text)
+    sys.stderr.write(f"lepjax: LEPJAX_HOST_DEVICES={text!r} is not a positive int or 'auto'; using 1 CPU device\n")
+    return 1
 
 
 def xla_flags_with_host_devices(flags: str, n: int) -> str:

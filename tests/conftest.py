@@ -19,9 +19,9 @@ _FAST = "--xla_backend_optimization_level=0"
 for _flag in (_EIGEN, _FAST):
     if _flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flag).strip()
-# One CPU device, as the suite was written for (lepjax otherwise asks for one per core, lepjax._config):
-# the 2 xdist workers already use both cores, and tests compare programs on one device; the sharding
-# tests force 2 devices in their own subprocess, and tests/test_config.py checks the default.
+# One CPU device, as the suite was written for, whatever lepjax._config.DEFAULT_HOST_DEVICES says: the
+# 2 xdist workers already use both cores, and tests compare programs on one device; the sharding tests
+# force 2 devices in their own subprocess, and tests/test_config.py checks the setting.
 os.environ.setdefault("LEPJAX_HOST_DEVICES", "1")
 
 import lepjax  # noqa: E402,F401  (applies XLA flags + cache before any jax use)

@@ -1,5 +1,5 @@
-"""lepjax._config: one CPU device per core by default (LEPJAX_HOST_DEVICES, an XLA_FLAGS count wins), and
-only mujoco-mjx's two "Failed to import warp" lines are dropped."""
+"""lepjax._config: CPU devices from LEPJAX_HOST_DEVICES (N, or auto: one per core; an XLA_FLAGS count
+wins; default DEFAULT_HOST_DEVICES), and only mujoco-mjx's two "Failed to import warp" lines are dropped."""
 import os
 import re
 import subprocess
@@ -20,13 +20,14 @@ def test_host_device_flag_is_added_once_and_never_over_a_given_count():
     assert _config.xla_flags_with_host_devices(f"{flag}=2", 4) == f"{flag}=2"
     assert _config.xla_flags_with_host_devices("", 1) == ""
     assert _config.host_device_count({"LEPJAX_HOST_DEVICES": "3"}) == 3
-    assert _config.host_device_count({}) == len(os.sched_getaffinity(0))
+    assert _config.host_device_count({"LEPJAX_HOST_DEVICES": "auto"}) == len(os.sched_getaffinity(0))
+    assert _config.host_device_count({}) == int(_config.DEFAULT_HOST_DEVICES)
 
 
 def test_host_device_count_falls_back_to_one_with_a_one_line_message(capsys):
     assert _config.host_device_count({"LEPJAX_HOST_DEVICES": "zero"}) == 1
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "LEPJAX_HOST_DEVICES='zero' is not a positive int" in err
+    assert err.count("\n") == 1 and "LEPJAX_HOST_DEVICES='zero' is not a positive int or 'auto'" in err
 
 
 def _probe(**env_over):
@@ -38,8 +39,9 @@ def _probe(**env_over):
     return proc.stdout.split()
 
 
-def test_lanes_get_one_cpu_device_per_core_by_default():
-    assert _probe() == [str(len(os.sched_getaffinity(0))), "cpu"]
+def test_the_process_gets_the_cpu_devices_asked_for():
+    assert _probe() == [_config.DEFAULT_HOST_DEVICES, "cpu"]
+    assert _probe(LEPJAX_HOST_DEVICES="auto") == [str(len(os.sched_getaffinity(0))), "cpu"]
     assert _probe(LEPJAX_HOST_DEVICES="3") == ["3", "cpu"]
 
 

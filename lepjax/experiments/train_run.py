@@ -119,8 +119,8 @@ def train(setup: Setup, out_dir, meta: dict, progress=None) -> dict:
     with progress.compile_step(f"{name}: training-chunk program ({cfg.cycles_per_eval} cycles per chunk)"):
         run_chunk = chunk.jitted.lower(state, cfg.cycles_per_eval).compile()  # state: padded and placed
     for _ in progress.training(name, cfg.n_evals):
-        state, _m = run_chunk(state)
-    state = sharding.unpad(jax.block_until_ready(state), a.lanes)
+        state, _m = jax.block_until_ready(run_chunk(state))  # the bar moves when a chunk is done, not dispatched
+    state = sharding.unpad(state, a.lanes)
     curve = np.asarray(state.curve) / setup.env.episode_length
     seconds = time.time() - t0
     out = Path(out_dir)
