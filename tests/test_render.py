@@ -68,3 +68,40 @@ def test_render_command_writes_a_gif_and_an_mp4_that_decode(tmp_path, capsys):
     assert ".gif or .mp4" in capsys.readouterr().err
     assert cli.main(["render", "--scripted", "dance", "--out", str(gif)]) == 2
     assert "--scripted dance: no such mode for task reach" in capsys.readouterr().err
+
+
+def _decoded(path):
+    iio = pytest.importorskip("imageio.v3", reason="the render extra (imageio) is not installed")
+    return iio.imread(path)
+
+
+def test_render_an_lep_sample_and_a_trained_policy(tmp_path, capsys):
+    """--lep: an (untrained) LEP for the KUKA observation drives the arm; --run: the final policy of a
+    one-lane `lepjax train` run (its task and instance read back from the run directory)."""
+    import jax
+
+    from lepjax.lep.io import save_lep
+    from lepjax.lep.model import LEPConfig, init_model
+
+    config = LEPConfig(obs_size=17, act_size=7, h=5, hidden=8)
+    lep_file = tmp_path / "lep.npz"
+    save_lep(lep_file, init_model(jax.random.key(0), config), config)
+    args = ["--steps", "6", "--every", "3", "--width", "96", "--height", "72"]
+    code = cli.main(["render", "--task", "reach", "--lep", str(lep_file), *args, "--out", str(tmp_path / "lep.gif")])
+    err = capsys.readouterr().err
+    if code == 2 and "no OpenGL context" in err:
+        pytest.skip(err.strip())
+    assert code == 0, err
+    _not_blank(_decoded(tmp_path / "lep.gif"))
+    run = tmp_path / "train"
+    assert cli.main(["train", "--task", "force", "--lanes", "1", "--steps", "200", "--eval-every", "100",
+                     "--eval-episodes", "1", "--out", str(run)]) == 0
+    err = capsys.readouterr().err
+    assert "compiling ddpg force (1 lanes): init program" in err and "training ddpg force" in err
+    assert cli.main(["render", "--run", str(run), *args, "--out", str(tmp_path / "policy.gif")]) == 0, \
+        capsys.readouterr().err
+    _not_blank(_decoded(tmp_path / "policy.gif"))
+    assert cli.main(["render", "--run", str(run), "--lane", "3", "--out", str(tmp_path / "x.gif")]) == 2
+    assert "--lane 3: the run in" in capsys.readouterr().err
+    assert cli.main(["render", "--run", str(tmp_path), "--out", str(tmp_path / "x.gif")]) == 2
+    assert "no curves.json there" in capsys.readouterr().err
