@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from lepjax.envs import ENV_NAMES  # the KUKA tasks and the point mass
 from lepjax.envs.kuka_constants import TASKS  # the KUKA tasks
 
 PRESET_HELP = ("tiny: seconds-sized smoke test (the tests); quick: a small CPU run (2 instances, 1 seed, "
@@ -259,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     t = command("train", "train lanes (seeds x task instances) of one agent on one task; writes params.npz "
                 "and curves.json")
     t.add_argument("--agent", default="ddpg", choices=["ddpg", "ppo"], help="the algorithm")
-    t.add_argument("--task", default="reach", choices=list(TASKS), help="the KUKA task")
+    t.add_argument("--task", default="reach", choices=list(ENV_NAMES), help="the task (a KUKA task or the point mass)")
     t.add_argument("--noise", default="gaussian", choices=_noise_names(), help="DDPG's exploration process")
     t.add_argument("--sigma", type=nonnegative_float, default=0.2,
                    help="DDPG noise scale (action units; not used by param_noise)")
@@ -283,7 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
                 "algorithm, compile s, peak memory; wall times of stored runs")
     b.add_argument("what", nargs="*", default=[], metavar="PART",
                    help="parts to run, of env, train, runs (default: env train; runs alone when --runs is given)")
-    b.add_argument("--task", default="force", choices=list(TASKS), help="the KUKA task")
+    b.add_argument("--task", default="force", choices=list(ENV_NAMES), help="the task (a KUKA task or the point mass)")
     b.add_argument("--lanes", type=positive_int, nargs="+", default=[1, 16], help="batch sizes / lane counts")
     b.add_argument("--steps", type=positive_int, default=100, help="env control steps per timed call")
     b.add_argument("--repeats", type=positive_int, default=2, help="timed calls after a warm-up (median)")

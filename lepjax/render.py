@@ -100,7 +100,12 @@ def policy_trajectory(run_dir, lane: int = 0, steps: int = None) -> Trajectory:
 
     from lepjax.experiments.train_run import load_run
 
+    from lepjax.envs.kuka_constants import TASKS
+
     env, act, params, instances, meta = load_run(run_dir)
+    if getattr(env, "task", None) not in TASKS:
+        raise UserError(f"--run {run_dir}: render draws the KUKA tasks {', '.join(TASKS)}; this run trained on "
+                        f"{meta['config'].get('task', '?')}")
     lanes = jax.tree.leaves(instances)[0].shape[0]
     if not 0 <= lane < lanes:
         raise UserError(f"--lane {lane}: the run in {run_dir} has lanes 0 to {lanes - 1}")
