@@ -251,6 +251,8 @@ def status_table(rows) -> str:
 
 def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: str = None, only=None,
         max_units: int = None, progress=None, verbose: bool = True, stop_on_error: bool = True) -> dict:
+    """``progress``: a ``lepjax.runtime.progress.Progress`` (compilations, training bars, unit lines);
+    without it ``verbose`` prints the unit lines only."""
     """Run the ready units of ``config`` in plan order, each claimed by this worker (other workers
     sharing ``results`` skip it), until none is ready or the next one's estimate exceeds what is left
     of ``budget_s`` (None: no budget). ``only``: unit names to restrict to. The next ready train unit
@@ -265,10 +267,16 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     Path(results).mkdir(parents=True, exist_ok=True)
     _note_config(results, config)
     opts = CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None
-    registry = Registry(opts)
+    registry = Registry(opts, progress=progress)
     prepared = {}
     ran, skipped, failed = [], [], []
     wanted = [u for u in units if only is None or u.name in set(only)]
+
+    def say(text):
+        if progress is not None:
+            progress.note(text)
+        elif verbose:
+            print(text, flush=True)
 
     def ready(u):
         return not records.is_done(units_root, u.name) and all(records.is_done(units_root, d) for d in u.deps)
@@ -308,9 +316,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
             if records.is_done(units_root, u.name):  # finished while we looked
                 continue
             records.clean_unit(units_root, u.name)
-            if verbose:
-                print(f"[campaign] {u.name}: {u.kind}:{u.program}, {len(u.lanes)} lanes (est. {u.est_s / 60:.1f} H100 min)",
-                      flush=True)
+            say(f"[campaign] {u.name}: {u.kind}:{u.program}, {len(u.lanes)} lanes (est. {u.est_s / 60:.1f} H100 min)")
             try:
                 tp = prepared.get(u.name) or (U.prepare_train(config, u, units_root) if u.kind == "train" else None)
                 if tp is not None and tp.init.n_devices == 1:
@@ -320,8 +326,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                             registry=registry, progress=progress, prepared=tp, verbose=False, worker=worker)
                 (failed_dir / f"{u.name}.json").unlink(missing_ok=True)
                 ran.append(u.name)
-                if verbose:
-                    print(f"[campaign] {u.name}: done in {rec['wall_s']:.0f} s", flush=True)
+                say(f"[campaign] {u.name}: done in {rec['wall_s']:.0f} s")
             except KeyboardInterrupt:
                 raise
             except Exception as e:  # noqa: BLE001  (recorded; the next call retries it)
@@ -329,8 +334,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                 records.write_json(failed_dir / f"{u.name}.json", {
                     "unit": u.name, "worker": worker, "time": time.time(), "error": f"{type(e).__name__}: {e}",
                     "traceback": traceback.format_exc()})
-                if verbose:
-                    print(f"[campaign] {u.name}: FAILED ({type(e).__name__}: {e})", flush=True)
+                say(f"[campaign] {u.name}: FAILED ({type(e).__name__}: {e})")
                 if stop_on_error:
                     raise
             finally:

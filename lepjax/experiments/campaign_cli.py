@@ -3,16 +3,16 @@
 from lepjax.experiments import configs as K
 
 
-def add_parser(sub) -> None:
+def add_parser(sub, formatter=None, preset_help: str = "") -> None:
     """The ``lepjax campaign`` subcommand."""
-    c = sub.add_parser("campaign", help="an experiment as short resumable units: plan, status, run",
-                       description="An experiment cut into units that each fit one short GPU command (lepjax.experiments.campaign).")
+    text = ("an experiment as short resumable units that each fit one GPU command: plan, status, run "
+            "(lepjax.experiments.campaign)")
+    c = sub.add_parser("campaign", help=text, description=text, **({"formatter_class": formatter} if formatter else {}))
     c.add_argument("action", choices=["plan", "status", "run"], help="plan: every unit, its inputs, lanes and "
                    "estimated H100 minutes; status: done / running / ready / waiting / failed; run: the ready units")
     c.add_argument("results", help="the results folder (e.g. experiments/results/paper)")
     c.add_argument("--preset", choices=list(K.PRESET_NAMES), default=None,
-                   help="tiny (CPU test), quick (CPU, minutes), paper (the paper's protocol), paper3 (+ 3 seeds, "
-                        "beyond-paper noises, Lillicrap row); default: the one the folder records")
+                   help=(preset_help or "tiny, quick, paper, paper3") + "; default: the one the folder records")
     c.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="config overrides (CampaignConfig)")
     c.add_argument("--budget-s", type=float, default=None, help="run: start no unit whose estimate exceeds what "
                    "is left of this many seconds (default: no budget)")
@@ -38,8 +38,11 @@ def main(args) -> int:
     else:
         from lepjax.experiments import collect  # noqa: PLC0415
 
-        out = run(args.results, config, budget_s=args.budget_s, only=args.only, max_units=args.max_units,
-                  worker=args.worker, progress=_progress)
+        from lepjax.runtime.progress import Progress  # noqa: PLC0415
+
+        with Progress() as progress:
+            out = run(args.results, config, budget_s=args.budget_s, only=args.only, max_units=args.max_units,
+                      worker=args.worker, progress=progress)
         figs = collect.plot(args.results, config)
         print(f"ran {out['ran'] or 'nothing'}; " + (f"left for a later budget: {out['skipped_budget']}; "
               if out["skipped_budget"] else "") + ("all units done" if out["done"] else "units left")
@@ -49,11 +52,3 @@ def main(args) -> int:
     if args.json:
         records.write_json(args.json, {"preset": config.preset, "rows": rows})
     return 0
-
-
-def _progress(iterable, total, desc):
-    try:
-        from tqdm.auto import tqdm  # noqa: PLC0415
-    except ImportError:  # pragma: no cover
-        return iterable
-    return tqdm(iterable, total=total, desc=desc, mininterval=5.0)

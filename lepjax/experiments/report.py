@@ -5,9 +5,16 @@ whole curve, averaged over instances and seeds: the paper plots "the best config
 algorithm" without saying how it was chosen; the area under the curve rewards speed and final level
 alike), and for Fig. 7 every setting of a family pooled. For each method: the paper's mean-curve
 crossing, per-run time-to-threshold (3 evaluations above, censored at the last step), fraction solved,
-Kaplan-Meier median and restricted mean time (tau = the last grid step), IQM of the final return with
-a stratified bootstrap CI, and for LEP against the best DDPG: the RMST speed-up and the probability of
-improvement of the final return, both with stratified (by instance) bootstrap 95 % CIs.
+Kaplan-Meier median and restricted mean time (tau = the last grid step), IQM of the final return, and
+for LEP against the fastest of the paper's DDPG baselines (and each family beyond the paper): the
+RMST speed-up and the probability of improvement of the final return. CIs are 95 % cluster-bootstrap
+intervals over task instances (``analysis.cluster_bootstrap_ci``). Per DDPG method the exploration
+magnitude (|noise|, its std, |noise| / |policy action|) and per LEP its held-out NLL by data source.
+
+The figure's title names the task, the preset and the runs per method; it shows the threshold with its
+value and, as a reference, the normalised return of doing nothing (zero action,
+``lepjax.experiments.zero_action``). With fewer than ``figures.MIN_RUNS_FOR_BAND`` runs a method's
+runs are drawn one by one instead of a quantile band.
 """
 import json
 from pathlib import Path
@@ -205,10 +212,20 @@ def exploration_table(expl: dict, lep: dict = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def figure_title(fig: str, task: str, preset: str, meths: dict) -> str:
+    """"fig3: reach task, quick preset, 2 runs per method" (or "2-6 runs" when methods differ)."""
+    runs = sorted({int(c.shape[0]) for c, _ in meths.values()})
+    n = f"{runs[0]}" if len(runs) == 1 else f"{runs[0]}-{runs[-1]}"
+    return f"{fig}: {task} task, {preset} preset, {n} run{'s' if runs[-1] != 1 else ''} per method"
+
+
 def report(run_dir, fig: str, groups: dict, *, seed: int = 0, preset: str = None, task: str = None, lep: dict = None,
-           partial: bool = False) -> dict:
+           partial: bool = False, zero_action: float = None) -> dict:
     """Write ``<fig>_table.md``, ``<fig>_stats.json`` and ``<fig>.png`` into ``run_dir``. ``lep``: the
-    LEP unit's record counts (held-out NLL per h and source); ``partial``: some lanes are missing."""
+    LEP unit's record counts (held-out NLL per h and source); ``partial``: some lanes are missing;
+    ``zero_action``: the reference line's value (default: ``zero_action_return`` of ``task``, cached)."""
+    from lepjax.experiments.zero_action import zero_action_return
+
     run_dir = Path(run_dir)
     if not groups:
         raise ValueError(f"report: no finished groups in {run_dir}")
@@ -222,20 +239,21 @@ def report(run_dir, fig: str, groups: dict, *, seed: int = 0, preset: str = None
         rows[label]["exploration"] = r
     head = f"{fig}: task {task}, preset {preset}" + (" (PARTIAL: some runs are not trained yet)" if partial else "")
     atomic_write_text(run_dir / f"{fig}_table.md", head + "\n\n" + table(rows, thr) + exploration_table(expl, lep))
+    zero = zero_action_return(task) if zero_action is None else float(zero_action)
     atomic_write_text(run_dir / f"{fig}_stats.json", json.dumps(rows, indent=1, default=float))
-    _figure(run_dir / f"{fig}.png", fig, steps, meths, thr)
+    _figure(run_dir / f"{fig}.png", fig, steps, meths, thr, figure_title(fig, task, preset, meths), zero)
     return rows
 
 
-def _figure(path, fig, steps, meths, thr):
+def _figure(path, fig, steps, meths, thr, title, zero_action):
     from lepjax.analysis import figures as F
 
     n = 2 if fig in ("fig6", "fig7") else 1
-    f, axes = F.subplots(1, n, figsize=(6.5 * n, 4.2), squeeze=False)
+    f, axes = F.subplots(1, n, figsize=(6.5 * n, 4.4), squeeze=False)
     ax = axes[0, 0]
     F.plot_learning_curves(ax, steps, {k: c for k, (c, _) in meths.items()}, thr=thr,
-                           strata=None, band="iqr")
-    ax.set_title(f"{fig}: noise-free evaluation (normalised return)")
+                           strata=None, band="iqr", references={"zero action (do nothing)": zero_action})
+    ax.set_title(f"{title}\nnoise-free evaluation (normalised return)", fontsize=10)
     if n == 2:
         F.plot_final_distributions(axes[0, 1], {k: A.final_returns(c) for k, (c, _) in meths.items()}, thr=thr)
         axes[0, 1].set_title("final-return distribution")
@@ -244,4 +262,4 @@ def _figure(path, fig, steps, meths, thr):
     F.pyplot().close(f)
 
 
-__all__ = ["methods", "statistics", "table", "report", "N_BOOT"]
+__all__ = ["methods", "choices", "exploration", "statistics", "compare", "table", "exploration_table", "report", "figure_title", "N_BOOT"]

@@ -173,14 +173,14 @@ class TrainProgram:
 
     def lower_specs(self):
         """[(key, lower)] of its two programs, for ``Registry.precompile`` (one device only)."""
-        u = self.unit.digest or self.unit.name
+        u = (self.unit.name, self.unit.digest)
 
         def lower_chunk():
             placed = lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=self.chunk.sharding)  # noqa: E731
             state = jax.tree.map(placed, jax.eval_shape(self.init.jitted, *self.args))
             return self.chunk.jitted.lower(state, self.n_cycles)
 
-        return [((u, "init"), lambda: self.init.lower(*self.args)), ((u, "chunk"), lower_chunk)]
+        return [(u + ("init",), lambda: self.init.lower(*self.args)), (u + ("train chunk",), lower_chunk)]
 
 
 def prepare_train(config: K.CampaignConfig, unit: Unit, units_root) -> TrainProgram:
@@ -251,17 +251,16 @@ def run_train(config: K.CampaignConfig, tp: TrainProgram, out, registry: Registr
     state_bytes = check_memory(tp)
     t0 = time.perf_counter()
     if tp.init.n_devices == 1:
-        init_p = registry.get((unit.digest or unit.name, "init"), tp.lower_specs()[0][1])
-        chunk_p = registry.get((unit.digest or unit.name, "chunk"), tp.lower_specs()[1][1])
+        (k_init, lower_init), (k_chunk, lower_chunk) = tp.lower_specs()
+        init_p, chunk_p = registry.get(k_init, lower_init), registry.get(k_chunk, lower_chunk)
         state = init_p(*tp.args)
     else:  # sharded programs compile at their first call
         chunk_p = lambda s, n: tp.chunk(s, n)  # noqa: E731
         state = tp.init(*tp.args)
     compile_s = time.perf_counter() - t0
     t1 = time.perf_counter()
-    chunks = range(tp.n_chunks)
-    if progress is not None:
-        chunks = progress(chunks, tp.n_chunks, f"{unit.name} ({len(lanes)} lanes)")
+    chunks = range(tp.n_chunks) if progress is None else progress.training(f"{unit.name} ({len(lanes)} lanes)",
+                                                                           tp.n_chunks)
     for _ in chunks:
         state, _ = (chunk_p(state) if tp.init.n_devices == 1 else chunk_p(state, tp.n_cycles))
         jax.block_until_ready(state)

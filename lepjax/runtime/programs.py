@@ -27,8 +27,9 @@ to ~1e-6."""
 class Registry:
     """key -> compiled program (or a Future while it compiles in the background)."""
 
-    def __init__(self, compiler_options=None, workers: int = COMPILE_WORKERS):
+    def __init__(self, compiler_options=None, workers: int = COMPILE_WORKERS, progress=None):
         self.options = dict(compiler_options or {})
+        self.progress = progress  # a lepjax.runtime.progress.Progress, or None (silent)
         self.workers = workers
         self._programs = {}
         self._lock = threading.Lock()
@@ -52,7 +53,11 @@ class Registry:
             except BaseException:  # noqa: BLE001  (compiled again below, where the error surfaces)
                 value = None
         if value is None:
-            value = self._compile(key, lower)
+            if self.progress is not None:
+                with self.progress.compile_step(_name(key)):
+                    value = self._compile(key, lower)
+            else:
+                value = self._compile(key, lower)
         with self._lock:
             self._programs[key] = value
         return value
@@ -72,6 +77,9 @@ class Registry:
                     todo.append((key, fut, lower))
         if not todo:
             return
+        if self.progress is not None:
+            for i, (key, fut, _) in enumerate(todo):
+                self.progress.track(_name(key), fut, left=len(todo) - 1 - i)
         pool = concurrent.futures.ThreadPoolExecutor(max(1, self.workers), thread_name_prefix="lepjax-compile")
 
         def compile_one(key, fut, lowered, t_trace):
@@ -93,6 +101,12 @@ class Registry:
             pool.shutdown(wait=False)
 
         threading.Thread(target=trace_all, name="lepjax-trace", daemon=True).start()
+
+
+def _name(key) -> str:
+    """A program's name for people: the parts of its key that are words ("noise.0 chunk")."""
+    parts = key if isinstance(key, tuple) else (key,)
+    return " ".join(str(p) for p in parts if not (isinstance(p, str) and len(p) == 16 and p.isalnum() and not p.isalpha()))
 
 
 __all__ = ["Registry", "COMPILE_WORKERS", "CPU_FAST_COMPILE"]

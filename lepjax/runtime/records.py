@@ -13,12 +13,14 @@ import os
 import shutil
 import time
 import uuid
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from lepjax.errors import UserError
 from lepjax.io import atomic_write_text
+from lepjax.io import load_npz as io_load_npz
+from lepjax.io import read_json as io_read_json
 
 RECORD = "record.json"
 TMP_PREFIX = ".tmp-"
@@ -26,33 +28,17 @@ STALE_TMP_S = 24 * 3600.0
 """A temporary unit folder untouched this long belongs to a dead worker (ours: units take minutes)."""
 
 
-class BadFile(ValueError):
-    """A stored file that cannot be read; the message names the file and what to do."""
+BadFile = UserError  # a stored file that cannot be read; the message names the file and what to do
 
 
 def read_json(path, what: str = "record", fix: str = None):
-    """The JSON in ``path``; BadFile naming the file (and ``fix``) if it is missing or corrupt."""
-    path = Path(path)
-    fix = fix or f"delete {path} and rerun to recreate it"
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise BadFile(f"{what} {path} does not exist; {fix}") from None
-    except (OSError, ValueError) as e:
-        raise BadFile(f"{what} {path} is unreadable ({type(e).__name__}: {e}); {fix}") from None
+    """``lepjax.io.read_json`` with the unit folders' default fix (delete and rerun)."""
+    return io_read_json(path, what, fix)
 
 
 def load_npz(path, what: str = "data", fix: str = None) -> dict:
-    """{name: array} of the .npz at ``path``; BadFile naming the file if it is missing or corrupt."""
-    path = Path(path)
-    fix = fix or f"delete {path.parent} and rerun to recreate it"
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            return {k: f[k] for k in f.files}
-    except FileNotFoundError:
-        raise BadFile(f"{what} {path} does not exist; {fix}") from None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-        raise BadFile(f"{what} {path} is unreadable ({type(e).__name__}: {e}); {fix}") from None
+    """``lepjax.io.load_npz``; the default fix deletes the unit folder and reruns it."""
+    return io_load_npz(path, what, fix or f"delete {Path(path).parent} and rerun to recreate it")
 
 
 def write_json(path, obj) -> None:
