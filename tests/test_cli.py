@@ -117,21 +117,24 @@ def test_ctrl_c_says_the_run_was_interrupted_and_how_to_resume(monkeypatch, caps
 
 
 def test_damaged_files_are_named_with_the_fix(tmp_path, capsys):
-    d = tmp_path / "fig3"
-    (d / "groups").mkdir(parents=True)
-    np.savez(d / "groups" / "ddpg_gaussian.npz", curve=np.zeros((2, 3)))
-    bad = d / "groups" / "ppo.npz"
+    from lepjax.experiments import campaign, configs
+    from lepjax.runtime import records
+
+    cfg = configs.preset("tiny", figures=("fig3",))
+    (unit,) = [u for u in campaign.plan(cfg) if u.name == "fig3-noise"]
+    campaign._note_config(tmp_path, cfg)
+    d = tmp_path / "units" / "fig3-noise"
+    d.mkdir(parents=True)
+    records.write_json(d / "record.json", {"digest": unit.digest, "counts": {}})
+    bad = d / "curves.npz"
     bad.write_bytes(b"PK\x03\x04 truncated")
     assert cli.main(["plot", "fig3", "--out", str(tmp_path)]) == 2
     err = _err(capsys)
-    assert f"{bad} is truncated or corrupt" in err and "rerun the same lepjax reproduce command to retrain that group" in err
-    # a read that does not go through lepjax.io yet (compare.load_groups): the file and the line are named
-    from lepjax.experiments import compare
-
+    assert f"{bad} is truncated or corrupt" in err and f"delete {d}" in err and "rerun" in err
+    # a read that does not go through lepjax.io (a plain np.load): still one line with the fix
     with pytest.raises(Exception) as e:
-        compare.load_groups(d)
-    msg = cli.damaged_file_message(e.value)
-    assert str(bad) in msg and "lepjax/experiments/compare.py:" in msg and "delete it and rerun" in msg
+        np.load(bad)["curve"]
+    assert "truncated or corrupt" in cli.damaged_file_message(e.value) and "delete it and rerun" in cli.damaged_file_message(e.value)
     # truncated config.json
     (tmp_path / "fig4").mkdir()
     (tmp_path / "fig4" / "config.json").write_text('{"config": {"preset": ')

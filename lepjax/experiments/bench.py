@@ -4,8 +4,8 @@
   train_rates("reach", ["ddpg", "ppo", "lep"], [1, 8])
                                      training env-steps/s per algorithm (updates and evaluation
                                      included), compile seconds, peak memory
-  run_times("runs/paper")            wall time, compile wait, training time, env-steps/s and peak
-                                     memory of every stored experiment and pipeline stage
+  run_times("runs/paper")            wall, compile and training seconds, env-steps/s and peak memory
+                                     of every finished unit of the campaigns stored there
 
 The programs are the ones ``experiments/bench_env.py`` and ``experiments/bench_train.py`` time (those
 scripts add the plain-MuJoCo C baseline, batch and lane sweeps, compilation in several processes and
@@ -33,12 +33,11 @@ from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
 from lepjax.evaluation import evaluate
 from lepjax.io import read_json
-from lepjax.lep.pipeline import STAGES
 from lepjax.pytree import tree_bytes
 
 SUB = C.CONTROL_SUBSTEPS  # physics steps per control step
 TARGET_LANES, TARGET_STEPS, TARGET_S = 300, 1_000_000, 15 * 60  # issue 3: 300 DDPG lanes x 1 M steps < 15 min
-DEFAULT_GRID = 51_200  # the agents' default eval_every (lepjax.lep.pipeline.PAPER_EVAL_EVERY)
+DEFAULT_GRID = 51_200  # the agents' default eval_every (lepjax.experiments.configs.PAPER_EVAL_EVERY)
 AGENTS = ("ddpg", "ppo", "lep")  # lep: DDPG + an (untrained) LEP of window h: the LSTM's cost per step
 
 
@@ -347,52 +346,23 @@ def train_rates(task: str, agents, lanes, *, noise: str = "gaussian", repeats: i
 
 # --------------------------------------------------------------------------- stored runs
 
-def _read_json(path, fix):
-    """The JSON record at ``path``, None if it does not exist; UserError (naming it) if it is corrupt."""
-    return read_json(path, "run record", fix) if Path(path).exists() else None
-
-
 def run_times(out) -> list:
-    """Rows for every stored experiment under ``out`` (a ``reproduce --out`` folder, or one run
-    directory): each figure's ``reproduce`` calls (wall time, finished) and programs (compile wait,
-    training seconds summed over resumed calls, env-steps/s, peak memory), and each pipeline stage
-    (total, compile and training seconds, env-steps/s) from its ``done.json``. ValueError if ``out``
-    holds no run record."""
+    """The campaign cost rows of every config a results folder records (``collect.cost_rows``: per
+    finished unit its lanes, wall / compile / train seconds, env-steps/s, peak memory, device).
+    ValueError if ``out`` holds no campaign or no finished unit."""
+    from lepjax.experiments import campaign, collect  # noqa: PLC0415
+
     out = Path(out)
     if not out.is_dir():
-        raise ValueError(f"bench: no run directory {str(out)!r}")
-    rows = []
-    for path in sorted([out / "timings.json"] if (out / "timings.json").exists() else out.glob("*/timings.json")):
-        doc = _read_json(path, "delete {path} (only the timing record is lost) and rerun")
-        if not doc or doc.get("format") != "lepjax.experiments.timings/1":
-            continue
-        exp = path.parent.name
-        calls = doc.get("calls", [])
-        figs = sorted({c["fig"] for c in calls})
-        rows.append({"experiment": exp, "kind": "figure", "name": ",".join(figs) or exp, "calls": len(calls),
-                     "wall_s": sum(c["wall_s"] for c in calls),
-                     "finished": bool(calls) and bool(calls[-1]["finished"])})
-        for name, p in doc.get("programs", {}).items():
-            rows.append({"experiment": exp, "kind": "program", "name": name, **p})
-    pipes = [out / "pipeline.json"] if (out / "pipeline.json").exists() else sorted(out.glob("pipeline/*/pipeline.json"))
-    for path in pipes:
-        doc = _read_json(path, "delete {path} and rerun the command that made it (finished stages are kept)")
-        if not doc:
-            continue
-        exp = "pipeline/" + path.parent.name
-        rows.append({"experiment": exp, "kind": "pipeline", "name": doc["config"].get("preset", ""),
-                     "wall_s": doc.get("seconds"), "finished": all(v in ("ran", "skipped") for v in doc["status"].values())})
-        for stage in sorted(doc["status"], key=lambda st: STAGES.index(st) if st in STAGES else len(STAGES)):
-            done = _read_json(path.parent / stage / "done.json", "rerun the pipeline (that stage reruns)")
-            if not done:
-                continue
-            t, c = done["timings"], done.get("counts", {})
-            rows.append({"experiment": exp, "kind": "stage", "name": stage, "wall_s": t.get("total_s"),
-                         "compile_wait_s": t.get("compile_s"), "train_s": t.get("train_s"),
-                         "lanes": c.get("lanes"), "env_steps_per_lane": c.get("env_steps_per_lane"),
-                         "env_steps_per_s": c.get("env_steps_per_s"), **done.get("memory", {})})
+        raise ValueError(f"bench: no results folder {str(out)!r} (give the --out of lepjax reproduce or campaign)")
+    rows, seen = [], set()
+    for cfg in campaign.recorded_configs(out):
+        for r in collect.cost_rows(out, cfg):
+            if r["unit"] not in seen:
+                seen.add(r["unit"])
+                rows.append(r)
     if not rows:
-        raise ValueError(f"bench: no stored run under {str(out)!r} (timings.json or pipeline/*/pipeline.json)")
+        raise ValueError(f"bench: no finished unit under {str(out)!r}")
     return rows
 
 
@@ -446,24 +416,9 @@ def train_table(rows, device: str = None) -> str:
 
 
 def runs_table(rows) -> str:
-    lines = ["| experiment | what | lanes | env steps / lane | wall s | compile wait s | train s | env-steps/s | "
-             "peak device GiB | peak host GiB |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for r in rows:
-        done = "finished" if r.get("finished") else "unfinished"
-        if r["kind"] == "figure":
-            what = f"{r['name']}: {r['calls']} call(s), {done}"
-        elif r["kind"] == "pipeline":
-            what = f"pipeline ({r['name']}), {done}"
-        elif r["kind"] == "program":
-            what = (f"program {r['name']}" + (f" ({r['blocks']} blocks)" if r.get("blocks", 1) > 1 else "")
-                    + ("" if r.get("status") == "done" else " (unfinished)"))
-        else:
-            what = f"stage {r['name']}"
-        lines.append(f"| {r['experiment']} | {what} | {r.get('lanes') or '-'} | {r.get('env_steps_per_lane') or '-'} "
-                     f"| {_s(r.get('wall_s'))} | {_s(r.get('compile_wait_s'))} | {_s(r.get('train_s'))} "
-                     f"| {_rate(r.get('env_steps_per_s'))} | {_gib(r.get('device_peak_bytes'))} "
-                     f"| {_gib(r.get('host_peak_rss_bytes'))} |")
-    return "\n".join(lines)
+    from lepjax.experiments.collect import cost_table  # noqa: PLC0415
+
+    return cost_table(rows)
 
 
 __all__ = ["env_program", "bare_program", "baseline_models", "contact_qpos", "init_states", "env_rates",
