@@ -129,6 +129,16 @@ def compare(steps, base, new, thr: float, seed: int = 0) -> dict:
     return {"speedup_rmst": pick(sp), "prob_improvement_final": pick(poi)}
 
 
+def spread(final, strata) -> dict:
+    """The final return's spread across instances (std of the per-instance means) and across seeds
+    (mean over instances of the std of its runs; None with one run per instance)."""
+    ids = np.unique(strata)
+    means = np.asarray([final[strata == i].mean() for i in ids])
+    within = [final[strata == i].std(ddof=1) for i in ids if np.sum(strata == i) > 1]
+    return {"instance_spread": float(means.std(ddof=1)) if len(ids) > 1 else None,
+            "seed_spread": float(np.mean(within)) if within else None}
+
+
 def statistics(steps, meths: dict, thr: float, seed: int = 0) -> dict:
     """Per method: runs, instances, the paper's mean-curve crossing, fraction solved, Kaplan-Meier
     median and RMST of the time to threshold, final mean / IQR / IQM (cluster-bootstrap CI). Per LEP
@@ -147,6 +157,7 @@ def statistics(steps, meths: dict, thr: float, seed: int = 0) -> dict:
             "rmst": A.restricted_mean(times, obs, tau), "final_mean": float(np.mean(final)),
             "final_iqr": float(np.subtract(*np.percentile(final, [75, 25]))),
             "final_iqm": {f: float(getattr(iq, f)) for f in ("estimate", "lo", "hi")},
+            **spread(final, strata),
         }
     leps = [k for k in meths if _is_lep(k)]
     for k in leps:

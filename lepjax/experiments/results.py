@@ -9,7 +9,7 @@ only at a smaller preset than ``paper``) makes ``write_results`` refuse, unless 
 Every number comes from a figure's saved statistics (``<fig>_stats.json``, ``fig1_data.npz``); a
 figure without data is listed as "not run". Each claim gets a mechanical verdict, so the words cannot
 drift from the numbers:
-  * speed-up claims ("LEP more than 2x faster"): reproduced if the stratified bootstrap 95 % CI of the
+  * speed-up claims ("LEP more than 2x faster"): reproduced if the cluster-bootstrap 95 % CI (over instances) of the
     RMST speed-up lies above the factor, not reproduced if it lies below, else inconclusive;
   * parity (Fig. 5): reproduced if the CI contains 1;
   * "PPO fails": reproduced if PPO solved none of its runs; "converges": every method's mean curve
@@ -55,17 +55,23 @@ def _speed_verdict(sp, factor):
     return "inconclusive"
 
 
+def _is_paper(label: str) -> bool:
+    """A method of the paper (DDPG Gaussian / OU, DDPG + LEP, PPO) in the default (Baselines) preset."""
+    return not label.endswith(")") and label.startswith(("DDPG Gaussian", "DDPG OU", "DDPG + LEP", "PPO"))
+
+
 def _kuka_row(fig, stats):
-    lep = next((k for k in stats if k.startswith("DDPG + LEP")), None)
-    ddpg = [k for k in stats if k.startswith("DDPG") and k != lep]
+    paper = {k: r for k, r in stats.items() if _is_paper(k)}
+    lep = next((k for k in paper if k.startswith("DDPG + LEP")), None)
+    ddpg = [k for k in paper if k.startswith("DDPG") and k != lep]
     sp = stats[lep].get("speedup_rmst") if lep else None
     parts, verdicts = [], []
-    for k, r in stats.items():
+    for k, r in paper.items():
         parts.append(f"{k}: solved {r['fraction_solved']:.0%}, final IQM {r['final_iqm']['estimate']:.3f}")
     if sp:
         parts.append(f"LEP speed-up (RMST) vs {stats[lep]['vs']}: {_ci(sp)}")
-    ppo = stats.get("PPO")
-    if all(r["fraction_solved"] == 0 for r in stats.values()):
+    ppo = paper.get("PPO")
+    if all(r["fraction_solved"] == 0 for r in paper.values()):
         return "; ".join(parts), "inconclusive: no run of any method reached the threshold"
     if fig in ("fig3", "fig4", "fig6"):
         factor = SPEEDUP_FACTOR[fig]
@@ -74,8 +80,11 @@ def _kuka_row(fig, stats):
         verdicts.append("parity: " + ("no LEP / DDPG pair" if sp is None else
                                       "reproduced" if sp["lo"] <= 1.0 <= sp["hi"] else "not reproduced"))
     if fig == "fig3":
-        conv = all(np.isfinite(r["mean_curve_crossing"]) for r in stats.values())
+        conv = all(np.isfinite(r["mean_curve_crossing"]) for r in paper.values())
         verdicts.append(f"all converge: {'reproduced' if conv else 'not reproduced'}")
+        if ppo is not None and lep and ddpg:
+            slower = ppo["rmst"] > max(stats[lep]["rmst"], min(stats[k]["rmst"] for k in ddpg))
+            verdicts.append(f"PPO slower: {'reproduced' if slower else 'not reproduced'}")
     if fig in ("fig4", "fig6") and ppo is not None:
         verdicts.append(f"PPO fails: {'reproduced' if ppo['fraction_solved'] == 0 else 'not reproduced'}")
     if fig == "fig6" and lep and ddpg:
@@ -85,6 +94,36 @@ def _kuka_row(fig, stats):
         never = all(not np.isfinite(stats[k]["mean_curve_crossing"]) for k in ddpg)
         verdicts.append(f"DDPG mean never reaches the threshold: {'reproduced' if never else 'not reproduced'}")
     return "; ".join(parts), "; ".join(verdicts)
+
+
+def _versus(c: dict) -> str:
+    """Mechanical verdict of LEP against another method: faster / slower / inconclusive by the RMST
+    speed-up CI against 1."""
+    sp = c["speedup_rmst"]
+    return "LEP faster" if sp["lo"] > 1.0 else "LEP slower" if sp["hi"] < 1.0 else "inconclusive"
+
+
+def beyond_rows(out_root) -> list:
+    """Beyond the paper: per figure, LEP against each exploration family the paper did not try (pink
+    noise, parameter noise, gSDE), and the Lillicrap-preset row (its LEP against its OU)."""
+    from lepjax import experiments
+
+    out = []
+    for fig in ("fig3", "fig4", "fig5", "fig6"):
+        path = experiments.run_dir(fig, out_root) / f"{fig}_stats.json"
+        if not path.exists():
+            continue
+        stats = read_json(path, f"{fig} statistics", f"rerun lepjax plot {fig} --out {out_root} (it rewrites {{path}})")
+        for lep, r in stats.items():
+            if not lep.startswith("DDPG + LEP"):
+                continue
+            against = list(r.get("beyond", {}).items())
+            if lep.endswith("(lillicrap)") and "speedup_rmst" in r:
+                against.append((r["vs"], {k: r[k] for k in ("speedup_rmst", "prob_improvement_final")}))
+            for other, c in against:
+                out.append({"fig": fig, "lep": lep, "other": other, "speedup": _ci(c["speedup_rmst"]),
+                            "poi": _ci(c["prob_improvement_final"]), "verdict": _versus(c)})
+    return out
 
 
 def _fig1_row(d):
@@ -177,15 +216,23 @@ def write_results(out_root, path=None, force: bool = False) -> str:
     lines = ["# Results: the paper's claims beside ours", "",
              f"Generated by `python -m lepjax.experiments.results {out_root} {path}` from the stored run "
              f"data under `{out_root}` (lepjax commit {git_commit()}). Verdicts are mechanical (rules in "
-             "`lepjax/experiments/results.py`); CIs are stratified (by instance) bootstrap 95 % intervals.", "",
+             "`lepjax/experiments/results.py`); CIs are 95 % cluster-bootstrap intervals over task instances.", "",
              "| fig | paper's claim | preset | ours | verdict |", "|---|---|---|---|---|"]
     for r in table:
         lines.append(f"| {r['fig']} | {r['claim']} | {r['preset']} | {r['ours']} | {r['verdict']} |")
+    extra = beyond_rows(out_root)
+    if extra:
+        lines += ["", "## Beyond the paper: does LEP beat pink noise, parameter noise and gSDE?", "",
+                  "RMST speed-up of LEP over each (> 1: LEP reaches the threshold sooner) and P(LEP > it) of the "
+                  "final return, 95 % cluster-bootstrap CIs over instances; verdict by the speed-up CI against 1.", "",
+                  "| fig | LEP | against | speed-up [CI] | P(LEP better final) [CI] | verdict |", "|---|---|---|---|---|---|"]
+        lines += [f"| {r['fig']} | {r['lep']} | {r['other']} | {r['speedup']} | {r['poi']} | {r['verdict']} |"
+                  for r in extra]
     small = sorted({r["preset"] for r in table if r["preset"] not in ("paper", "?")})
     if small:
         lines += ["", f"**Not paper-scale:** rows of preset(s) {small} come from small runs (few instances, one seed, "
                   "short training); their verdicts say what those runs show, not whether the paper's claim holds. "
-                  "The paper-scale rows need `lepjax reproduce all --preset paper` (a GPU), then this command."]
+                  "The paper-scale rows come from `lepjax campaign run experiments/results/paper --preset paper` (a GPU), then this command."]
     text = "\n".join(lines) + "\n"
     atomic_write_text(path, text)
     return text
