@@ -79,7 +79,7 @@ def make_gaussian_or_ou(action_size: int) -> NoiseProcess:
     """Gaussian or OU per lane (``SwitchParams.use_ou``); each lane's noise has exactly its process' law."""
     g, o = exploration.make_gaussian(action_size), exploration.make_ou(action_size)
 
-    def make(kind="gaussian", sigma=exploration.base.DEFAULT_SIGMA):
+    def make(kind="gaussian", sigma=exploration.DEFAULT_SIGMA):
         return switch_params(kind, sigma)
 
     def init(key, p):

@@ -15,10 +15,12 @@ one of several processes (its params' ``index``), for lanes of several families 
 """
 import inspect
 
-from lepjax.exploration import colored, gaussian, gsde, ou, param_noise, switch
-from lepjax.exploration.base import (
-    NoiseProcess, NoParams, NoState, keyword_checked, make_no_params, make_none, stack_params,
-)
+from lepjax import validation
+
+from lepjax.exploration import colored, gaussian, gsde, ou, param_noise, params, switch
+from lepjax.exploration.base import NoiseProcess, NoParams, NoState
+from lepjax.exploration.none import make_no_params, make_none
+from lepjax.exploration.params import DEFAULT_SIGMA, stack_params
 from lepjax.exploration.colored import ColoredParams, ColoredState, make_colored, make_pink
 from lepjax.exploration.gaussian import GaussianParams, make_gaussian
 from lepjax.exploration.gsde import GSDEParams, GSDEState, make_gsde
@@ -57,9 +59,7 @@ def make_noise(name: str, action_size: int, **static) -> NoiseProcess:
     """The process ``name`` for ``action_size``-dim actions; ``static``: its shape-fixing settings."""
     factory = _factory(name)
     valid = [p for p in inspect.signature(factory).parameters if p not in ("action_size", "name")]
-    unknown = sorted(set(static) - set(valid))
-    if unknown:
-        raise ValueError(f"{name}: unknown static setting(s) {unknown}; valid: {valid}")
+    validation.known_keys(name, "static setting", static, valid)
     missing = [
         p for p, spec in inspect.signature(factory).parameters.items()
         if p in valid and spec.default is inspect.Parameter.empty and p not in static
@@ -72,13 +72,13 @@ def make_noise(name: str, action_size: int, **static) -> NoiseProcess:
 def default_params(name: str, **overrides):
     """The params pytree of process ``name`` (defaults, with ``overrides``), float32 arrays."""
     _factory(name)
-    return keyword_checked(name, _PARAMS[name])(**overrides)
+    return validation.keyword_checked(name, _PARAMS[name])(**overrides)
 
 
 __all__ = [
-    "NOISE_NAMES", "NoiseProcess", "NoParams", "NoState", "make_noise", "default_params", "stack_params",
+    "DEFAULT_SIGMA", "NOISE_NAMES", "NoiseProcess", "NoParams", "NoState", "make_noise", "default_params", "stack_params",
     "make_none", "make_gaussian", "make_ou", "make_colored", "make_pink", "make_param_noise", "make_gsde",
     "GaussianParams", "OUParams", "OUState", "ColoredParams", "ColoredState", "ParamNoiseParams",
     "ParamNoiseState", "GSDEParams", "GSDEState", "colored", "gaussian", "gsde", "ou", "param_noise",
-    "make_switch", "SwitchParams", "switch",
+    "make_switch", "SwitchParams", "switch", "params",
 ]

@@ -15,14 +15,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax.envs.base import concrete
-from lepjax.exploration.base import (
-    DEFAULT_SIGMA, NoiseProcess, as_param, check_param_shape, check_positive_int, keyword_checked,
-)
+from lepjax.exploration import params as P
+from lepjax.exploration.base import NoiseProcess
+from lepjax.exploration.params import DEFAULT_SIGMA
 from lepjax.pytree import pytree_dataclass
+from lepjax.validation import concrete, keyword_checked, positive_int
 
 # Pink noise, the exponent Eberhard et al. 2023 recommend as the default.
 PINK_BETA = 1.0
+BOUNDS = {"sigma": dict(low=0.0), "beta": dict(low=0.0)}
 
 
 @pytree_dataclass
@@ -42,16 +43,12 @@ class ColoredState:
 
 def make_params(sigma=DEFAULT_SIGMA, beta=PINK_BETA) -> ColoredParams:
     """Validated colored-noise params (float32 arrays)."""
-    return ColoredParams(
-        sigma=as_param("colored sigma", sigma, low=0.0), beta=as_param("colored beta", beta, low=0.0)
-    )
+    return P.build_params(ColoredParams, "colored", BOUNDS, sigma=sigma, beta=beta)
 
 
 def check_params(params: ColoredParams, action_size: int) -> None:
     """ValueError for a bad shape or (concrete) negative sigma / beta."""
-    check_param_shape("colored", params, action_size)
-    as_param("colored sigma", params.sigma, low=0.0)
-    as_param("colored beta", params.beta, low=0.0)
+    P.check_params("colored", params, action_size, BOUNDS)
 
 
 def draw_sequence(key, beta, length: int, action_size: int) -> jax.Array:
@@ -82,8 +79,8 @@ def draw_sequence(key, beta, length: int, action_size: int) -> jax.Array:
 
 def make_colored(action_size: int, episode_length: int, name: str = "colored") -> NoiseProcess:
     """Colored noise with one ``episode_length``-step sequence per episode and action dimension."""
-    action_size = check_positive_int("action_size", action_size)
-    episode_length = check_positive_int("episode_length", episode_length)
+    action_size = positive_int(None, "action_size", action_size)
+    episode_length = positive_int(None, "episode_length", episode_length)
     if episode_length < 2:
         raise ValueError(f"{name}: episode_length must be >= 2 for a spectrum, got {episode_length}")
 

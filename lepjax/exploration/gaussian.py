@@ -5,11 +5,13 @@ Baselines' ``NormalActionNoise`` (baselines/ddpg/noise.py) with mean 0.
 import jax
 import jax.numpy as jnp
 
-from lepjax.exploration.base import (
-    DEFAULT_SIGMA, NoiseProcess, NoState, as_param, check_param_shape, check_positive_int,
-    keyword_checked,
-)
+from lepjax.exploration import params as P
+from lepjax.exploration.base import NoiseProcess, NoState
+from lepjax.exploration.params import DEFAULT_SIGMA
 from lepjax.pytree import pytree_dataclass
+from lepjax.validation import keyword_checked, positive_int
+
+BOUNDS = {"sigma": dict(low=0.0)}
 
 
 @pytree_dataclass
@@ -21,18 +23,17 @@ class GaussianParams:
 
 def make_params(sigma=DEFAULT_SIGMA) -> GaussianParams:
     """Validated Gaussian params (float32 arrays)."""
-    return GaussianParams(sigma=as_param("gaussian sigma", sigma, low=0.0))
+    return P.build_params(GaussianParams, "gaussian", BOUNDS, sigma=sigma)
 
 
 def check_params(params: GaussianParams, action_size: int) -> None:
     """ValueError for a bad shape or (concrete) negative sigma."""
-    check_param_shape("gaussian", params, action_size)
-    as_param("gaussian sigma", params.sigma, low=0.0)
+    P.check_params("gaussian", params, action_size, BOUNDS)
 
 
 def make_gaussian(action_size: int) -> NoiseProcess:
     """The Gaussian process for ``action_size``-dimensional actions."""
-    action_size = check_positive_int("action_size", action_size)
+    action_size = positive_int(None, "action_size", action_size)
 
     def init(key, params: GaussianParams) -> NoState:
         check_params(params, action_size)

@@ -15,15 +15,16 @@ import math
 import jax
 import jax.numpy as jnp
 
-from lepjax.exploration.base import (
-    NoiseProcess, as_param, check_param_shape, check_positive_int, keyword_checked,
-)
+from lepjax.exploration import params as P
+from lepjax.exploration.base import NoiseProcess
 from lepjax.pytree import pytree_dataclass
+from lepjax.validation import keyword_checked, positive_int
 
 # Stable-Baselines3 SAC Actor default log_std_init = -3, i.e. sigma = exp(-3) ~ 0.05 per matrix entry.
 GSDE_SIGMA = math.exp(-3.0)
 # Stable-Baselines3 default sde_sample_freq = -1: draw the matrix only at the start (here: episode).
 SDE_SAMPLE_FREQ = -1
+BOUNDS = {"sigma": dict(low=0.0)}
 
 
 @pytree_dataclass
@@ -43,13 +44,12 @@ class GSDEState:
 
 def make_params(sigma=GSDE_SIGMA) -> GSDEParams:
     """Validated gSDE params (float32 arrays)."""
-    return GSDEParams(sigma=as_param("gsde sigma", sigma, low=0.0))
+    return P.build_params(GSDEParams, "gsde", BOUNDS, sigma=sigma)
 
 
 def check_params(params: GSDEParams, action_size: int) -> None:
     """ValueError for a bad shape or (concrete) negative sigma."""
-    check_param_shape("gsde", params, action_size)
-    as_param("gsde sigma", params.sigma, low=0.0)
+    P.check_params("gsde", params, action_size, BOUNDS)
 
 
 def make_gsde(action_size: int, feature_size: int, sde_sample_freq: int = SDE_SAMPLE_FREQ, feature_fn=None):
@@ -57,9 +57,9 @@ def make_gsde(action_size: int, feature_size: int, sde_sample_freq: int = SDE_SA
 
     feature_fn: None or a traceable function obs -> (feature_size,) (captured statically).
     """
-    action_size = check_positive_int("action_size", action_size)
-    feature_size = check_positive_int("gsde feature_size", feature_size)
-    sde_sample_freq = check_positive_int("gsde sde_sample_freq", sde_sample_freq, allow=(-1,))
+    action_size = positive_int(None, "action_size", action_size)
+    feature_size = positive_int(None, "gsde feature_size", feature_size)
+    sde_sample_freq = positive_int(None, "gsde sde_sample_freq", sde_sample_freq, allow=(-1,))
     if feature_fn is not None and not callable(feature_fn):
         raise ValueError(f"gsde feature_fn must be None or callable, got {feature_fn!r}")
 

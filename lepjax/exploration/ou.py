@@ -9,16 +9,18 @@ sigma^2 dt / (1 - rho^2) (-> sigma^2 / (2 theta) as dt -> 0), lag-k autocorrelat
 import jax
 import jax.numpy as jnp
 
-from lepjax.exploration.base import (
-    DEFAULT_SIGMA, NoiseProcess, as_param, check_param_shape, check_positive_int, check_range,
-    keyword_checked,
-)
+from lepjax.exploration import params as P
+from lepjax.exploration.base import NoiseProcess
+from lepjax.exploration.params import DEFAULT_SIGMA
 from lepjax.pytree import pytree_dataclass
+from lepjax.validation import check_range, keyword_checked, positive_int
 
 # Baselines OrnsteinUhlenbeckActionNoise defaults (theta=.15, dt=1e-2); theta 0.15 is also
 # Lillicrap et al. 2016, Sec. 7. dt is the noise's own time step, not the environment's.
 THETA = 0.15
 DT = 1e-2
+BOUNDS = {"sigma": dict(low=0.0), "theta": dict(low=0.0, low_open=True), "dt": dict(low=0.0, low_open=True),
+          "mu": {}}
 
 
 @pytree_dataclass
@@ -45,28 +47,19 @@ class OUState:
 
 def make_params(sigma=DEFAULT_SIGMA, theta=THETA, dt=DT, mu=0.0) -> OUParams:
     """Validated OU params (float32 arrays)."""
-    params = OUParams(
-        sigma=as_param("ou sigma", sigma, low=0.0),
-        theta=as_param("ou theta", theta, low=0.0, low_open=True),
-        dt=as_param("ou dt", dt, low=0.0, low_open=True),
-        mu=as_param("ou mu", mu),
-    )
+    params = P.build_params(OUParams, "ou", BOUNDS, sigma=sigma, theta=theta, dt=dt, mu=mu)
     _check_stable(params)
     return params
 
 
 def _check_stable(params: OUParams) -> None:
     name = "ou theta * dt (the chain diverges unless < 2)"
-    check_range(name, params.theta * params.dt, high=2.0, high_open=True)
+    check_range(None, name, params.theta * params.dt, high=2.0, high_open=True)
 
 
 def check_params(params: OUParams, action_size: int) -> None:
     """ValueError for a bad shape or (concrete) out-of-range value."""
-    check_param_shape("ou", params, action_size)
-    as_param("ou sigma", params.sigma, low=0.0)
-    as_param("ou theta", params.theta, low=0.0, low_open=True)
-    as_param("ou dt", params.dt, low=0.0, low_open=True)
-    as_param("ou mu", params.mu)
+    P.check_params("ou", params, action_size, BOUNDS)
     _check_stable(params)
 
 
@@ -78,7 +71,7 @@ def stationary_variance(params: OUParams) -> jax.Array:
 
 def make_ou(action_size: int) -> NoiseProcess:
     """The OU process for ``action_size``-dimensional actions."""
-    action_size = check_positive_int("action_size", action_size)
+    action_size = positive_int(None, "action_size", action_size)
 
     def init(key, params: OUParams) -> OUState:
         check_params(params, action_size)

@@ -20,10 +20,10 @@ import re
 import jax
 import jax.numpy as jnp
 
-from lepjax.exploration.base import (
-    NoiseProcess, as_param, check_positive_int, keyword_checked,
-)
+from lepjax.exploration.base import NoiseProcess
+from lepjax.exploration.params import as_param, build_params
 from lepjax.pytree import pytree_dataclass
+from lepjax.validation import keyword_checked, positive_int, scalar
 
 # AdaptiveParamNoiseSpec defaults (baselines/ddpg/noise.py): initial_stddev = desired_action_stddev
 # = 0.1, adoption_coefficient = 1.01. Baselines' command line "adaptive-param_X" sets
@@ -32,6 +32,7 @@ DESIRED_ACTION_STDDEV = 0.1
 ADOPTION_COEFFICIENT = 1.01
 # Baselines ddpg learn(param_noise_adaption_interval=50): training steps between two adaptations.
 ADAPTATION_INTERVAL = 50
+BOUNDS = {"sigma": dict(low=0.0), "initial_stddev": dict(low=0.0), "adoption_coefficient": dict(low=1.0)}
 
 _LAYER_NORM = re.compile(r"layer[_-]?norm")
 _LN_COMPONENT = re.compile(r"ln\d*([_-].*)?")
@@ -56,12 +57,9 @@ class ParamNoiseState:
 
 def make_params(sigma=DESIRED_ACTION_STDDEV, initial_stddev=None, adoption_coefficient=ADOPTION_COEFFICIENT):
     """Validated params; ``initial_stddev`` defaults to ``sigma`` (Baselines' "adaptive-param_sigma")."""
-    sigma = as_param("param_noise sigma", sigma, low=0.0)
-    if initial_stddev is None:
-        initial_stddev = sigma
-    initial = as_param("param_noise initial_stddev", initial_stddev, low=0.0)
-    coef = as_param("param_noise adoption_coefficient", adoption_coefficient, low=1.0)
-    params = ParamNoiseParams(sigma=sigma, initial_stddev=initial, adoption_coefficient=coef)
+    initial_stddev = sigma if initial_stddev is None else initial_stddev
+    params = build_params(ParamNoiseParams, "param_noise", BOUNDS, sigma=sigma, initial_stddev=initial_stddev,
+                          adoption_coefficient=adoption_coefficient)
     check_params(params)
     return params
 
@@ -69,14 +67,9 @@ def make_params(sigma=DESIRED_ACTION_STDDEV, initial_stddev=None, adoption_coeff
 def check_params(params: ParamNoiseParams) -> None:
     """ValueError for a non-scalar or (concrete) out-of-range value."""
     for field in ("sigma", "initial_stddev", "adoption_coefficient"):
-        shape = jnp.shape(getattr(params, field))
-        if shape != ():
-            raise ValueError(
-                f"param_noise {field} must be a scalar per lane (vmap for batches), got shape {shape}"
-            )
-    as_param("param_noise sigma", params.sigma, low=0.0)
-    as_param("param_noise initial_stddev", params.initial_stddev, low=0.0)
-    as_param("param_noise adoption_coefficient", params.adoption_coefficient, low=1.0)
+        scalar(None, f"param_noise {field}", getattr(params, field))
+    for field, bounds in BOUNDS.items():
+        as_param(f"param_noise {field}", getattr(params, field), **bounds)
 
 
 def is_not_layer_norm(path) -> bool:
@@ -126,7 +119,7 @@ def adapt(state: ParamNoiseState, distance, params: ParamNoiseParams) -> ParamNo
 
 def make_param_noise(action_size: int) -> NoiseProcess:
     """Parameter noise seen through the action-noise interface: zero noise, state = current stddev."""
-    action_size = check_positive_int("action_size", action_size)
+    action_size = positive_int(None, "action_size", action_size)
 
     def init(key, params: ParamNoiseParams) -> ParamNoiseState:
         check_params(params)

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from lepjax.nn import glorot_uniform, lstm_cell, lstm_init, lstm_initial_state, lstm_unroll
-from lepjax.validation import positive_int
+from lepjax.validation import positive_fields
 
 DEFAULT_HIDDEN = 128
 """LSTM units (ours; SPEC.md section 5: one layer of 128-256 units)."""
@@ -59,8 +59,7 @@ class LEPConfig:
     log_std_max: float = LOG_STD_MAX
 
     def __post_init__(self):
-        for name in ("obs_size", "act_size", "h", "hidden"):
-            object.__setattr__(self, name, positive_int("LEPConfig", name, getattr(self, name)))
+        positive_fields("LEPConfig", self, ints=("obs_size", "act_size", "h", "hidden"))
         lo, hi = float(self.log_std_min), float(self.log_std_max)
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise ValueError(f"LEPConfig: need finite log_std_min < log_std_max, got {lo}, {hi}")

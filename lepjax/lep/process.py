@@ -19,11 +19,12 @@ agent must pass raw observations to it (see the DDPG note in ``lepjax/lep/__init
 """
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from lepjax.exploration.base import NoiseProcess, as_param, keyword_checked
+from lepjax.exploration.base import NoiseProcess
+from lepjax.exploration.params import as_param
 from lepjax.lep.model import LEPConfig, check_params, sample_step, zero_carry
 from lepjax.pytree import pytree_dataclass
+from lepjax.validation import keyword_checked, positive_int
 
 NAME = "lep"
 
@@ -60,9 +61,7 @@ def make_lep_noise(model_config: LEPConfig, h: int = None) -> LEPNoiseProcess:
     if not isinstance(model_config, LEPConfig):
         raise ValueError(f"make_lep_noise: model_config must be an LEPConfig, got {type(model_config).__name__}")
     config = model_config
-    period_default = config.h if h is None else h
-    if isinstance(period_default, bool) or not isinstance(period_default, int) or period_default < 1:
-        raise ValueError(f"make_lep_noise: h must be a positive int, got {h!r}")
+    period_default = positive_int("make_lep_noise", "h", config.h if h is None else h)
     act, obs_size = config.act_size, config.obs_size
 
     def make_params(model=None, scale=1.0, period=None) -> LEPNoiseParams:
@@ -76,9 +75,7 @@ def make_lep_noise(model_config: LEPConfig, h: int = None) -> LEPNoiseProcess:
         scale = as_param("lep scale", scale, low=0.0)
         if jnp.shape(scale) not in ((), (act,)):
             raise ValueError(f"lep: scale must have shape () or ({act},), got {jnp.shape(scale)}")
-        period_v = period_default if period is None else period
-        if isinstance(period_v, bool) or not isinstance(period_v, (int, np.integer)) or period_v < 1:
-            raise ValueError(f"lep: period must be a positive int, got {period!r}")
+        period_v = period_default if period is None else positive_int("lep", "period", period)
         return LEPNoiseParams(model=jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), model), scale=scale,
                               period=jnp.asarray(period_v, jnp.int32))
 

@@ -21,6 +21,7 @@ import numpy as np
 from lepjax.lep.dataset import TrajectoryDataset, random_windows, sample_windows
 from lepjax.lep.model import LEPConfig, batch_nll, check_params, init_model
 from lepjax.optim import adam, apply_updates, chain, clip_by_global_norm, global_norm
+from lepjax.validation import positive_fields
 
 TRAINABLE = ("lstm", "head")
 
@@ -39,16 +40,10 @@ class LEPTrainConfig:
     val_windows: int = 1024
 
     def __post_init__(self):
-        for name in ("batch_size", "steps", "eval_every", "val_windows"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"LEPTrainConfig: {name} must be a positive int, got {v!r}")
+        positive_fields("LEPTrainConfig", self, ints=("batch_size", "steps", "eval_every", "val_windows"))
         if self.steps % self.eval_every:
             raise ValueError(f"LEPTrainConfig: steps {self.steps} must be a multiple of eval_every {self.eval_every}")
-        for name in ("lr", "grad_clip"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise ValueError(f"LEPTrainConfig: {name} must be a positive finite number, got {v!r}")
+        positive_fields("LEPTrainConfig", self, floats=("lr", "grad_clip"))
 
     def to_dict(self):
         return dataclasses.asdict(self)

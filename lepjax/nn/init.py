@@ -5,13 +5,12 @@ Weights use the (in, out) layout of ``mlp_apply`` (y = x @ w + b), so a weight's
 passes ``fan_in=in_size`` to every bias initialiser); the others accept and ignore it.
 """
 import math
-import numbers
-import operator
 
 import jax
 import jax.numpy as jnp
 
 from lepjax import linalg
+from lepjax.validation import positive_float, positive_int, positive_ints
 
 DDPG_FINAL_INIT_SCALE = 3e-3
 """Final-layer weights and biases of the DDPG actor and critic ~ U(-3e-3, 3e-3) (Lillicrap et al. 2015, Sec. 7)."""
@@ -27,55 +26,33 @@ PPO_VALUE_GAIN = 1.0
 ``init_scale=1.0``)."""
 
 
-def _check_shape(shape, who):
-    try:
-        shape = tuple(operator.index(s) for s in shape)
-    except TypeError:
-        raise ValueError(f"{who}: shape must be a tuple of ints, got {shape!r}") from None
-    if len(shape) == 0 or any(s <= 0 for s in shape):
-        raise ValueError(f"{who}: shape must be non-empty with positive sizes, got {shape}")
-    return shape
-
-
 def _fan_in(shape, fan_in, who):
     if fan_in is not None:
-        try:
-            f = operator.index(fan_in)
-        except TypeError:
-            raise ValueError(f"{who}: fan_in must be a positive int, got {fan_in!r}") from None
-        if f <= 0:
-            raise ValueError(f"{who}: fan_in must be a positive int, got {fan_in}")
-        return f
+        return positive_int(who, "fan_in", fan_in)
     if len(shape) < 2:
         raise ValueError(f"{who}: a 1-D shape {shape} (a bias) has no fan-in; pass fan_in=")
     return math.prod(shape[:-1])
 
 
-def _check_positive(value, name, who):
-    if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{who}: {name} must be a positive finite number, got {value!r}")
-    return float(value)
-
-
 def zeros(key, shape, dtype=jnp.float32, *, fan_in=None):
     """All zeros, ``shape``; ``key`` and ``fan_in`` are unused."""
-    return jnp.zeros(_check_shape(shape, "zeros"), dtype)
+    return jnp.zeros(positive_ints("zeros", "shape", shape), dtype)
 
 
 def fan_in_uniform(key, shape, dtype=jnp.float32, *, fan_in=None):
     """U(-1/sqrt(f), 1/sqrt(f)), f = the layer's fan-in: DDPG hidden layers, weights and biases
     (Lillicrap et al. 2015, Sec. 7). ``fan_in`` defaults to ``prod(shape[:-1])``; required for 1-D shapes."""
-    shape = _check_shape(shape, "fan_in_uniform")
+    shape = positive_ints("fan_in_uniform", "shape", shape)
     lim = 1.0 / math.sqrt(_fan_in(shape, fan_in, "fan_in_uniform"))
     return jax.random.uniform(key, shape, dtype, -lim, lim)
 
 
 def uniform(scale):
     """Initialiser U(-scale, scale); ``uniform(DDPG_FINAL_INIT_SCALE)`` is the DDPG final layer."""
-    scale = _check_positive(scale, "scale", "uniform")
+    scale = positive_float("uniform", "scale", scale)
 
     def init(key, shape, dtype=jnp.float32, *, fan_in=None):
-        return jax.random.uniform(key, _check_shape(shape, "uniform"), dtype, -scale, scale)
+        return jax.random.uniform(key, positive_ints("uniform", "shape", shape), dtype, -scale, scale)
 
     return init
 
@@ -83,7 +60,7 @@ def uniform(scale):
 def glorot_uniform(key, shape, dtype=jnp.float32, *, fan_in=None):
     """U(-l, l), l = sqrt(6 / (in + out)) for a 2-D (in, out) weight (Glorot & Bengio 2010); the TF
     ``tf.layers.dense`` default kernel initialiser, i.e. Baselines DDPG's hidden layers."""
-    shape = _check_shape(shape, "glorot_uniform")
+    shape = positive_ints("glorot_uniform", "shape", shape)
     if len(shape) != 2:
         raise ValueError(f"glorot_uniform: needs a 2-D (in, out) weight shape, got {shape}")
     lim = math.sqrt(6.0 / (shape[0] + shape[1]))
@@ -94,10 +71,10 @@ def orthogonal(gain):
     """Initialiser ``gain * Q`` for a 2-D (in, out) shape, Q with orthonormal columns (in >= out) or rows
     (in < out), Haar-distributed (Saxe et al. 2014; Baselines ``ortho_init``). QR with the sign of diag(R)
     fixed (Mezzadri 2007)."""
-    gain = _check_positive(gain, "gain", "orthogonal")
+    gain = positive_float("orthogonal", "gain", gain)
 
     def init(key, shape, dtype=jnp.float32, *, fan_in=None):
-        shape = _check_shape(shape, "orthogonal")
+        shape = positive_ints("orthogonal", "shape", shape)
         if len(shape) != 2:
             raise ValueError(f"orthogonal: needs a 2-D (in, out) weight shape, got {shape}")
         n_in, n_out = shape

@@ -8,12 +8,11 @@ Params: ``{"w_x": (in, 4H), "w_h": (H, 4H), "b": (4H,)}``. The 4H columns are th
 
 The carry is ``(h, c)``, each (H,). Functions take one example; vmap for batches.
 """
-import operator
-
 import jax
 import jax.numpy as jnp
 
 from lepjax.nn.init import glorot_uniform, orthogonal
+from lepjax.validation import positive_int
 
 LSTM_GATE_ORDER = ("i", "f", "g", "o")
 
@@ -22,16 +21,6 @@ LSTM_FORGET_BIAS = 1.0
 
 LSTM_RECURRENT_GAIN = 1.0
 """Gain of the orthogonal recurrent weights (Keras LSTM default ``recurrent_initializer="orthogonal"``)."""
-
-
-def _check_hidden(hidden_size, who):
-    try:
-        h = operator.index(hidden_size)
-    except TypeError:
-        raise ValueError(f"{who}: hidden_size must be a positive int, got {hidden_size!r}") from None
-    if h <= 0 or isinstance(hidden_size, bool):
-        raise ValueError(f"{who}: hidden_size must be a positive int, got {hidden_size!r}")
-    return h
 
 
 def lstm_init(
@@ -46,13 +35,8 @@ def lstm_init(
 ) -> dict:
     """LSTM params (module docstring). Defaults follow Keras' LSTM: ``w_x`` Glorot uniform over the whole
     (in, 4H) kernel, ``w_h`` orthogonal over (H, 4H), bias 0 except the forget gate = ``forget_bias``."""
-    try:
-        n_in = operator.index(input_size)
-    except TypeError:
-        raise ValueError(f"lstm_init: input_size must be a positive int, got {input_size!r}") from None
-    if n_in <= 0 or isinstance(input_size, bool):
-        raise ValueError(f"lstm_init: input_size must be a positive int, got {input_size!r}")
-    h = _check_hidden(hidden_size, "lstm_init")
+    n_in = positive_int("lstm_init", "input_size", input_size)
+    h = positive_int("lstm_init", "hidden_size", hidden_size)
     kx, kh = jax.random.split(key)
     b = jnp.zeros((4 * h,), dtype).at[h : 2 * h].set(forget_bias)
     return {"w_x": input_init(kx, (n_in, 4 * h), dtype), "w_h": recurrent_init(kh, (h, 4 * h), dtype), "b": b}
@@ -60,7 +44,7 @@ def lstm_init(
 
 def lstm_initial_state(hidden_size: int, dtype=jnp.float32) -> tuple:
     """Zero carry ``(h, c)``, each (hidden_size,)."""
-    h = _check_hidden(hidden_size, "lstm_initial_state")
+    h = positive_int("lstm_initial_state", "hidden_size", hidden_size)
     return jnp.zeros((h,), dtype), jnp.zeros((h,), dtype)
 
 

@@ -3,14 +3,13 @@
 Params of ``mlp_init``: a list, one dict per linear layer, ``{"w": (in, out), "b": (out,)}``; hidden
 layers of a ``layer_norm=True`` net also hold ``"ln_scale"``, ``"ln_bias"`` (out,) (init 1 and 0).
 """
-import operator
 from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from lepjax.nn.init import DDPG_FINAL_INIT_SCALE, fan_in_uniform, uniform
+from lepjax.validation import positive_ints, scalar_param
 
 LAYER_NORM_EPS = 1e-5
 """Variance epsilon of ``layer_norm`` (Ba et al. 2016 give none; 1e-5 is the PyTorch ``nn.LayerNorm`` default)."""
@@ -19,20 +18,12 @@ BASELINES_LAYER_NORM_EPS = 1e-12
 """The variance epsilon of ``tf.contrib.layers.layer_norm``, which OpenAI Baselines DDPG uses (``ddpg/models.py``)."""
 
 
-def _check_eps(eps, who):
-    if isinstance(eps, jax.core.Tracer):
-        return
-    v = np.asarray(eps)
-    if v.shape != () or not np.issubdtype(v.dtype, np.number) or not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{who}: eps must be a positive finite scalar, got {eps!r}")
-
-
 def layer_norm(x, scale, bias, eps=LAYER_NORM_EPS):
     """LayerNorm over the last axis (Ba et al. 2016): ``(x - mean) / sqrt(var + eps) * scale + bias``.
 
     x: (..., n); scale, bias: (n,); the variance is the biased (1/n) one. Returns x's shape.
     """
-    _check_eps(eps, "layer_norm")
+    scalar_param("layer_norm", "eps", eps, positive=True)
     n = x.shape[-1] if x.ndim else None
     if n is None or scale.shape != (n,) or bias.shape != (n,):
         raise ValueError(
@@ -42,16 +33,6 @@ def layer_norm(x, scale, bias, eps=LAYER_NORM_EPS):
     mean = jnp.mean(x, axis=-1, keepdims=True)
     var = jnp.mean(jnp.square(x - mean), axis=-1, keepdims=True)
     return (x - mean) * jax.lax.rsqrt(var + eps) * scale + bias
-
-
-def _check_sizes(sizes):
-    try:
-        out = [operator.index(s) for s in sizes]
-    except TypeError:
-        raise ValueError(f"mlp_init: sizes must be a sequence of positive ints, got {sizes!r}") from None
-    if len(out) < 2 or any(s <= 0 for s in out) or any(isinstance(s, bool) for s in sizes):
-        raise ValueError(f"mlp_init: sizes must hold >= 2 positive ints (input, ..., output), got {list(sizes)}")
-    return out
 
 
 def mlp_init(
@@ -72,7 +53,7 @@ def mlp_init(
     ``orthogonal(PPO_HIDDEN_GAIN)`` / ``orthogonal(PPO_POLICY_GAIN or PPO_VALUE_GAIN)``, biases ``zeros``.
     Weight initialisers are called as ``init(key, (in, out), dtype)``, bias ones with ``fan_in=in``.
     """
-    sizes = _check_sizes(sizes)
+    sizes = positive_ints("mlp_init", "sizes", sizes, min_len=2)
     n_layers = len(sizes) - 1
     keys = jax.random.split(key, 2 * n_layers)
     params = []

@@ -4,7 +4,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from lepjax.optim.base import GradientTransformation, check_scalar
+from lepjax.optim.base import GradientTransformation
+from lepjax.validation import check_range, scalar, scalar_param
 
 ADAM_B1 = 0.9
 """First-moment decay (Kingma & Ba 2015, Algorithm 1)."""
@@ -38,13 +39,12 @@ def adam(learning_rate, b1=ADAM_B1, b2=ADAM_B2, eps=ADAM_EPS, *, eps_hat=False) 
     if callable(learning_rate):
         schedule = learning_rate
     else:
-        check_scalar(learning_rate, "learning_rate", "adam", positive=False)
+        scalar_param("adam", "learning_rate", learning_rate, positive=False)
         schedule = None
-    check_scalar(eps, "eps", "adam", positive=True)
+    scalar_param("adam", "eps", eps, positive=True)
     for name, b in (("b1", b1), ("b2", b2)):
-        check_scalar(b, name, "adam", positive=False)
-        if not isinstance(b, jax.core.Tracer) and not float(b) < 1.0:
-            raise ValueError(f"adam: {name} must lie in [0, 1), got {b}")
+        scalar("adam", name, b)
+        check_range("adam", name, b, 0.0, 1.0, high_open=True)
 
     def init(params):
         zeros = lambda p: jnp.zeros_like(p)  # noqa: E731

@@ -7,9 +7,6 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
-
-from lepjax.validation import concrete
 
 
 class GradientTransformation(NamedTuple):
@@ -17,23 +14,6 @@ class GradientTransformation(NamedTuple):
 
     init: Callable[[Any], Any]
     update: Callable[..., tuple]
-
-
-def check_scalar(value, name, who, *, positive):
-    """ValueError unless ``value`` is a scalar that is >= 0 (``positive=False``) or > 0 (``positive=True``)
-    and finite; traced values only get the shape check (their contents are unknown)."""
-    if jnp.ndim(value) != 0:
-        raise ValueError(
-            f"{who}: {name} must be a scalar (vmap over lanes for per-lane values), got shape {jnp.shape(value)}"
-        )
-    v = concrete(value)
-    if v is None:
-        return
-    if not np.issubdtype(v.dtype, np.number) or np.issubdtype(v.dtype, np.complexfloating):
-        raise ValueError(f"{who}: {name} must be a real number, got {value!r}")
-    bad = not np.isfinite(v) or (v <= 0 if positive else v < 0)
-    if bad:
-        raise ValueError(f"{who}: {name} must be {'> 0' if positive else '>= 0'} and finite, got {v}")
 
 
 def global_norm(tree) -> jax.Array:

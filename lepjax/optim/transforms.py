@@ -1,10 +1,9 @@
 """Gradient clipping, L2 regularisation and learning-rate schedules."""
-import operator
-
 import jax
 import jax.numpy as jnp
 
-from lepjax.optim.base import GradientTransformation, check_scalar, global_norm
+from lepjax.optim.base import GradientTransformation, global_norm
+from lepjax.validation import positive_int, scalar_param
 
 NO_DECAY_NAMES = ("b", "bias", "ln_scale", "ln_bias")
 """Leaf names ``is_weight`` never regularises: biases and LayerNorm params (Baselines DDPG regularises
@@ -14,7 +13,7 @@ only kernels, ``'kernel' in var.name``)."""
 def clip_by_global_norm(max_norm) -> GradientTransformation:
     """Scale all updates by ``max_norm / max(global_norm, max_norm)`` (as ``tf.clip_by_global_norm``;
     Baselines ppo2 uses max_norm 0.5). State: ``()``."""
-    check_scalar(max_norm, "max_norm", "clip_by_global_norm", positive=True)
+    scalar_param("clip_by_global_norm", "max_norm", max_norm, positive=True)
 
     def update(updates, state, params=None):
         norm = global_norm(updates)
@@ -43,7 +42,7 @@ def add_l2(coef, predicate=is_weight) -> GradientTransformation:
     ``update`` needs ``params``; ``coef`` >= 0 (a scalar, traced allowed). State: ``()``.
     Baselines versions differ on whether the critic's output kernel is included; exclude it via
     ``predicate`` if needed."""
-    check_scalar(coef, "coef", "add_l2", positive=False)
+    scalar_param("add_l2", "coef", coef, positive=False)
     if not callable(predicate):
         raise ValueError(f"add_l2: predicate must be callable (path, leaf) -> bool, got {predicate!r}")
 
@@ -68,15 +67,9 @@ def linear_schedule(init_value, end_value, transition_steps: int):
     (0-based) gives ``lr * (1 - update / n_updates)``; Adam's own count advances once per minibatch, so
     pass ``lambda c: sched(c // (n_epochs * n_minibatches))`` to ``adam`` to anneal per update.
     """
-    try:
-        steps = operator.index(transition_steps)
-    except TypeError:
-        msg = f"linear_schedule: transition_steps must be a positive int, got {transition_steps!r}"
-        raise ValueError(msg) from None
-    if steps <= 0:
-        raise ValueError(f"linear_schedule: transition_steps must be a positive int, got {transition_steps}")
-    check_scalar(init_value, "init_value", "linear_schedule", positive=False)
-    check_scalar(end_value, "end_value", "linear_schedule", positive=False)
+    steps = positive_int("linear_schedule", "transition_steps", transition_steps)
+    scalar_param("linear_schedule", "init_value", init_value, positive=False)
+    scalar_param("linear_schedule", "end_value", end_value, positive=False)
 
     def schedule(count):
         frac = jnp.clip(jnp.asarray(count, jnp.float32) / steps, 0.0, 1.0)
