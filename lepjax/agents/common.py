@@ -1,35 +1,20 @@
-"""Pieces shared by the agents: the environment-protocol check, config validation helpers, the
-evaluation grid, one protocol-level environment step, and TrainState checkpoints (``save_state`` /
-``load_state``, atomic ``.npz`` files).
+"""Pieces shared by the agents: any protocol environment under ``AutoReset``, one protocol-level
+environment step's flags, tree helpers, and TrainState checkpoints (``save_state`` / ``load_state``,
+atomic ``.npz`` files). The input checks are ``lepjax.validation``'s (re-exported here).
 """
 import re
-import math
-import numbers
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax.validation import concrete, positive_int  # noqa: F401  (positive_int re-exported)
+from lepjax.agents.loop import eval_grid  # noqa: F401  (re-exported: it lived here)
 from lepjax.envs.wrappers import AutoReset
 from lepjax.io import atomic_writer
-
-ENV_ATTRS = ("observation_size", "action_size", "episode_length")
-ENV_METHODS = ("reset", "step")
-
-
-def check_env(env, who: str) -> None:
-    """ValueError unless ``env`` follows the ``lepjax.envs.base`` protocol (sizes + reset/step)."""
-    for name in ENV_ATTRS:
-        value = getattr(env, name, None)
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
-            raise ValueError(
-                f"{who}: the environment must have a positive int attribute {name!r} (lepjax.envs protocol), "
-                f"got {value!r} on {env!r}"
-            )
-    for name in ENV_METHODS:
-        if not callable(getattr(env, name, None)):
-            raise ValueError(f"{who}: the environment must have a method {name!r} (lepjax.envs protocol): {env!r}")
+# re-exported: the checks lived here (lepjax.experiments.compare still calls common.positive_int)
+from lepjax.validation import (  # noqa: F401
+    ENV_ATTRS, check_env, check_range, hidden_sizes, positive_float, positive_int,
+)
 
 
 class _Named:
@@ -70,42 +55,6 @@ def env_flags(done, info):
     else:
         truncated = done & ~terminated
     return terminated, truncated
-
-
-def positive_float(who: str, name: str, value, *, allow_zero=False) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ValueError(f"{who}: {name} must be a finite number, got {value!r}")
-    if value < 0 or (value == 0 and not allow_zero):
-        raise ValueError(f"{who}: {name} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
-    return float(value)
-
-
-def hidden_sizes(who: str, value) -> tuple:
-    try:
-        sizes = tuple(value)
-    except TypeError:
-        raise ValueError(f"{who}: hidden must be a sequence of positive ints, got {value!r}") from None
-    if len(sizes) == 0:
-        raise ValueError(f"{who}: hidden must hold at least one layer width, got {value!r}")
-    return tuple(positive_int(who, "hidden width", s) for s in sizes)
-
-
-def check_range(who: str, name: str, value, low, high, *, low_open=False) -> None:
-    """ValueError if a concrete ``value`` is non-finite or outside [low, high] ((low, high] if low_open).
-    Traced values pass (validate before jit)."""
-    v = concrete(value)
-    if v is None:
-        return
-    if not np.issubdtype(v.dtype, np.number) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{who}: {name} must be finite, got {value!r}")
-    if np.any(v > high) or (np.any(v <= low) if low_open else np.any(v < low)):
-        lo = "(" if low_open else "["
-        raise ValueError(f"{who}: {name} must lie in {lo}{low}, {high}], got {v}")
-
-
-def eval_grid(total_steps: int, eval_every: int) -> np.ndarray:
-    """Env steps at which the evaluation curve is recorded: eval_every, 2 eval_every, ..., total_steps."""
-    return np.arange(1, total_steps // eval_every + 1, dtype=np.int64) * eval_every
 
 
 def tree_where(cond, a, b):

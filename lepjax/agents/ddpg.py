@@ -53,18 +53,18 @@ Choices (all from Baselines unless marked):
 Everything a lane needs (key, task instance, hyperparameters) is an argument: no host callbacks.
 """
 import dataclasses
-from typing import Any, NamedTuple, Union
+from typing import Any, Union
 
 import jax
 import jax.numpy as jnp
 
-from lepjax import exploration, normalize, replay
-from lepjax.agents import common
-from lepjax.evaluation import evaluate
+from lepjax import exploration, normalize, replay, validation
+from lepjax.agents import common, loop
+from lepjax.agents.ddpg_networks import actor_apply, actor_init, critic_apply, critic_init, critic_l2_predicate
+from lepjax.agents.loop import Trainer, TrainOutput  # noqa: F401  (ddpg.Trainer / ddpg.TrainOutput)
 from lepjax.exploration import NOISE_NAMES, NoiseProcess, param_noise
-from lepjax.nn import BASELINES_LAYER_NORM_EPS, DDPG_FINAL_INIT_SCALE, fan_in_uniform, glorot_uniform, uniform, zeros
-from lepjax.nn.mlp import layer_norm, mlp_apply, mlp_init
-from lepjax.optim import adam, add_l2, apply_updates, chain, is_weight
+from lepjax.nn import BASELINES_LAYER_NORM_EPS
+from lepjax.optim import adam, add_l2, apply_updates, chain
 from lepjax.pytree import pytree_dataclass
 
 WHO = "ddpg"
@@ -93,9 +93,11 @@ PRESET_NAMES = tuple(PRESETS)
 
 
 @dataclasses.dataclass(frozen=True)
-class DDPGConfig:
+class DDPGConfig(loop.Schedule):
     """Static settings (shapes, loop lengths, choices). Numbers that may vary across lanes are in
     ``DDPGHParams``. Build with ``make_config(preset, **overrides)``; validated on construction."""
+
+    CYCLE = "rollout_steps * num_envs"
 
     preset: str = "baselines"
     hidden: tuple = (64, 64)
@@ -119,35 +121,25 @@ class DDPGConfig:
     obs_clip: float = normalize.DDPG_OBS_CLIP
 
     def __post_init__(self):
-        if self.preset not in PRESETS:
-            raise ValueError(f"{WHO}: unknown preset {self.preset!r}; valid: {list(PRESET_NAMES)}")
-        object.__setattr__(self, "hidden", common.hidden_sizes(WHO, self.hidden))
-        if self.init not in INITS:
-            raise ValueError(f"{WHO}: unknown init {self.init!r}; valid: {list(INITS)}")
-        common.positive_float(WHO, "ln_eps", self.ln_eps)
+        validation.one_of(WHO, "preset", self.preset, PRESET_NAMES)
+        object.__setattr__(self, "hidden", validation.hidden_sizes(WHO, self.hidden))
+        validation.one_of(WHO, "init", self.init, INITS)
+        validation.positive_fields(WHO, self, floats=("ln_eps",))
         cal = self.critic_action_layer
         if isinstance(cal, bool) or not isinstance(cal, int) or not 0 <= cal <= len(self.hidden):
             raise ValueError(f"{WHO}: critic_action_layer must be an int in [0, {len(self.hidden)}], got {cal!r}")
-        for name in ("batch_size", "replay_capacity", "rollout_steps", "num_envs", "train_steps", "total_steps",
-                     "eval_every", "eval_episodes", "param_noise_interval"):
-            common.positive_int(WHO, name, getattr(self, name))
+        validation.positive_fields(WHO, self, ints=("batch_size", "replay_capacity", "rollout_steps", "num_envs",
+                                                    "train_steps", "total_steps", "eval_every", "eval_episodes",
+                                                    "param_noise_interval"))
         if self.replay_capacity < self.batch_size:
             raise ValueError(
                 f"{WHO}: replay_capacity {self.replay_capacity} is smaller than batch_size {self.batch_size}"
             )
-        if self.eval_every % self.cycle_steps:
-            raise ValueError(
-                f"{WHO}: eval_every {self.eval_every} must be a multiple of rollout_steps * num_envs "
-                f"= {self.rollout_steps} * {self.num_envs}"
-            )
+        self.check_schedule(WHO, f"{self.rollout_steps} * {self.num_envs}")
         if self.replay_capacity % self.num_envs:
             raise ValueError(f"{WHO}: replay_capacity {self.replay_capacity} must be a multiple of num_envs {self.num_envs}")
         if self.replay_dtype not in replay.DTYPES:
             raise ValueError(f"{WHO}: replay_dtype must be one of {sorted(replay.DTYPES)}, got {self.replay_dtype!r}")
-        if self.total_steps % self.eval_every:
-            raise ValueError(
-                f"{WHO}: total_steps {self.total_steps} must be a multiple of eval_every {self.eval_every}"
-            )
         if isinstance(self.exploration, str):
             if self.exploration not in NOISE_NAMES:
                 raise ValueError(
@@ -158,7 +150,7 @@ class DDPGConfig:
             raise ValueError(f"{WHO}: exploration must be a name or a NoiseProcess, got {self.exploration!r}")
         static = dict(self.noise_static) if not isinstance(self.noise_static, dict) else self.noise_static
         object.__setattr__(self, "noise_static", tuple(sorted(static.items())))
-        common.positive_float(WHO, "obs_clip", self.obs_clip)
+        validation.positive_fields(WHO, self, floats=("obs_clip",))
 
     @property
     def noise_name(self) -> str:
@@ -169,28 +161,11 @@ class DDPGConfig:
         """Transitions collected per cycle: rollout_steps * num_envs."""
         return self.rollout_steps * self.num_envs
 
-    @property
-    def cycles_per_eval(self) -> int:
-        return self.eval_every // self.cycle_steps
-
-    @property
-    def n_cycles(self) -> int:
-        return self.total_steps // self.cycle_steps
-
-    @property
-    def n_evals(self) -> int:
-        return self.total_steps // self.eval_every
-
 
 def make_config(preset: str = "baselines", **overrides) -> DDPGConfig:
     """The ``preset`` ("baselines" or "lillicrap") config with ``overrides`` (DDPGConfig fields)."""
-    if preset not in PRESETS:
-        raise ValueError(f"{WHO}: unknown preset {preset!r}; valid: {list(PRESET_NAMES)}")
-    valid = {f.name for f in dataclasses.fields(DDPGConfig)} - {"preset"}
-    unknown = sorted(set(overrides) - valid)
-    if unknown:
-        raise ValueError(f"{WHO}: unknown config field(s) {unknown}; valid: {sorted(valid)}")
-    return DDPGConfig(preset=preset, **{**PRESETS[preset]["config"], **overrides})
+    presets = {name: p["config"] for name, p in PRESETS.items()}
+    return validation.dataclass_from_preset(DDPGConfig, WHO, presets, preset, overrides)
 
 
 @pytree_dataclass
@@ -208,9 +183,9 @@ class DDPGHParams:
 def check_hparams(hp: DDPGHParams) -> None:
     """ValueError for a concrete out-of-range value (traced values pass)."""
     for name in ("actor_lr", "critic_lr", "critic_l2"):
-        common.check_range(WHO, name, getattr(hp, name), 0.0, float("inf"))
-    common.check_range(WHO, "gamma", hp.gamma, 0.0, 1.0)
-    common.check_range(WHO, "tau", hp.tau, 0.0, 1.0, low_open=True)
+        validation.check_range(WHO, name, getattr(hp, name), 0.0, float("inf"))
+    validation.check_range(WHO, "gamma", hp.gamma, 0.0, 1.0)
+    validation.check_range(WHO, "tau", hp.tau, 0.0, 1.0, low_open=True)
 
 
 def make_hparams(config: DDPGConfig, *, noise=None, **overrides) -> DDPGHParams:
@@ -218,13 +193,7 @@ def make_hparams(config: DDPGConfig, *, noise=None, **overrides) -> DDPGHParams:
     float32 arrays. ``noise``: a dict of overrides for the process' ``make_params`` (e.g.
     ``{"sigma": 0.3}``) merged over the preset's, or a ready params pytree."""
     preset = PRESETS[config.preset]
-    unknown = sorted(set(overrides) - set(preset["hparams"]))
-    if unknown:
-        raise ValueError(f"{WHO}: unknown hyperparameter(s) {unknown}; valid: {sorted(preset['hparams'])}")
-    values = {**preset["hparams"], **overrides}
-    for k, v in values.items():
-        if jnp.ndim(v) != 0:
-            raise ValueError(f"{WHO}: {k} must be a scalar per lane (stack_params for lanes), got shape {jnp.shape(v)}")
+    values = loop.preset_hparams(WHO, preset["hparams"], overrides)
     if noise is None or isinstance(noise, dict):
         defaults = preset["noise"].get(config.noise_name, {}) if isinstance(config.exploration, str) else {}
         kwargs = {**defaults, **(noise or {})}
@@ -232,7 +201,7 @@ def make_hparams(config: DDPGConfig, *, noise=None, **overrides) -> DDPGHParams:
             noise = exploration.default_params(config.exploration, **kwargs)
         else:
             noise = config.exploration.make_params(**kwargs)
-    hp = DDPGHParams(noise=noise, **{k: jnp.asarray(v, jnp.float32) for k, v in values.items()})
+    hp = DDPGHParams(noise=noise, **values)
     check_hparams(hp)
     return hp
 
@@ -273,77 +242,6 @@ class DDPGState:
     hparams: DDPGHParams
 
 
-class TrainOutput(NamedTuple):
-    params: DDPGParams
-    curve: jax.Array  # (n_evals,) at Trainer.eval_steps
-    metrics: dict  # per cycle: critic_loss, actor_loss, episode_return (NaN if no episode ended), ...
-
-
-class Trainer(NamedTuple):
-    config: DDPGConfig
-    noise: NoiseProcess
-    eval_steps: Any  # numpy (n_evals,) env steps of the curve points
-    init: Any  # (key, env_params, hparams) -> DDPGState
-    train_chunk: Any  # (state, n_cycles) -> (state, metrics)
-    train: Any  # (key, env_params, hparams) -> TrainOutput
-    act: Any  # (DDPGParams, obs) -> action (deterministic)
-
-
-# --------------------------------------------------------------------------- networks
-
-def _inits(config):
-    if config.init == "glorot":
-        return glorot_uniform, zeros, uniform(DDPG_FINAL_INIT_SCALE), zeros
-    return fan_in_uniform, fan_in_uniform, uniform(DDPG_FINAL_INIT_SCALE), uniform(DDPG_FINAL_INIT_SCALE)
-
-
-def actor_init(key, config, obs_size, act_size):
-    hw, hb, fw, fb = _inits(config)
-    return mlp_init(key, (obs_size, *config.hidden, act_size), layer_norm=True, hidden_init=hw,
-                    hidden_bias_init=hb, final_init=fw, final_bias_init=fb)
-
-
-def actor_apply(config, params, obs):
-    return mlp_apply(params, obs, activation=jax.nn.relu, final_activation=jnp.tanh, ln_eps=config.ln_eps)
-
-
-def critic_init(key, config, obs_size, act_size):
-    """List of layer dicts like ``mlp_init``; layer ``critic_action_layer``'s input is (h, action)."""
-    hw, hb, fw, fb = _inits(config)
-    sizes = (obs_size, *config.hidden, 1)
-    keys = jax.random.split(key, 2 * (len(sizes) - 1))
-    layers = []
-    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
-        n_in = n_in + (act_size if i == config.critic_action_layer else 0)
-        last = i == len(sizes) - 2
-        w_init, b_init = (fw, fb) if last else (hw, hb)
-        layer = {"w": w_init(keys[2 * i], (n_in, n_out)), "b": b_init(keys[2 * i + 1], (n_out,), fan_in=n_in)}
-        if not last:
-            layer["ln_scale"] = jnp.ones((n_out,), jnp.float32)
-            layer["ln_bias"] = jnp.zeros((n_out,), jnp.float32)
-        layers.append(layer)
-    return layers
-
-
-def critic_apply(config, params, obs, action):
-    """Q(obs, action): (..., obs), (..., act) -> (...)."""
-    h = obs
-    for i, layer in enumerate(params):
-        if i == config.critic_action_layer:
-            h = jnp.concatenate([h, action], axis=-1)
-        h = h @ layer["w"] + layer["b"]
-        if i < len(params) - 1:
-            h = jax.nn.relu(layer_norm(h, layer["ln_scale"], layer["ln_bias"], config.ln_eps))
-    return h[..., 0]
-
-
-def _critic_l2_predicate(n_layers):
-    def pred(path, leaf):
-        return is_weight(path, leaf) and not (path and path[0] == n_layers - 1)
-
-    return pred
-
-
 # --------------------------------------------------------------------------- the trainer
 
 def _noise_process(config, env):
@@ -366,7 +264,7 @@ def make_train(config: DDPGConfig, env) -> Trainer:
     """The DDPG trainer of ``config`` on ``env`` (any ``lepjax.envs`` protocol object, not wrapped)."""
     if not isinstance(config, DDPGConfig):
         raise ValueError(f"{WHO}: config must be a DDPGConfig (make_config), got {type(config).__name__}")
-    common.check_env(env, WHO)
+    validation.check_env(env, WHO)
     obs_size, act_size = int(env.observation_size), int(env.action_size)
     noise = _noise_process(config, env)
     use_param_noise = noise.name == "param_noise"
@@ -388,7 +286,7 @@ def make_train(config: DDPGConfig, env) -> Trainer:
 
     def optimizers(hp):
         actor_opt = adam(hp.actor_lr, eps_hat=True)
-        l2 = add_l2(hp.critic_l2, _critic_l2_predicate(n_critic_layers))
+        l2 = add_l2(hp.critic_l2, critic_l2_predicate(n_critic_layers))
         critic_opt = chain(l2, adam(hp.critic_lr, eps_hat=True))
         return actor_opt, critic_opt
 
@@ -509,51 +407,20 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         )
         return s, (c_loss, a_loss)
 
-    def cycle(s: DDPGState, _):
+    def cycle(s: DDPGState):
+        """``rollout_steps`` env steps, then ``train_steps`` gradient steps; metrics of the cycle."""
         s, (returns, dones) = jax.lax.scan(env_step, s, None, length=config.rollout_steps)
         s, (c_loss, a_loss) = jax.lax.scan(train_step, s, None, length=config.train_steps)
-        n_done = jnp.sum(dones)
-        metrics = {
-            "critic_loss": jnp.mean(c_loss), "actor_loss": jnp.mean(a_loss),
-            "episode_return": jnp.where(n_done > 0, jnp.sum(returns) / jnp.maximum(n_done, 1), jnp.nan),
-            "episodes": n_done.astype(jnp.int32), "env_steps": s.env_steps,
-        }
+        metrics = {"critic_loss": jnp.mean(c_loss), "actor_loss": jnp.mean(a_loss),
+                   **loop.episode_metrics(returns, dones, s.env_steps)}
         if use_param_noise:
             metrics["param_noise_stddev"] = s.noise_state.stddev
         return s, metrics
 
-    def period(s: DDPGState, _):
-        s, metrics = jax.lax.scan(cycle, s, None, length=config.cycles_per_eval)
-        key, k_eval = jax.random.split(s.key)
-        params = DDPGParams(s.actor, s.critic, s.obs_rms)
-        ret = evaluate(env, lambda o: act(params, o), k_eval, s.env_params, config.eval_episodes)
-        idx = s.env_steps // config.eval_every - 1
-        s = s.replace(key=key, curve=s.curve.at[idx].set(ret, mode="drop"))
-        return s, (metrics, ret, s.env_steps)
+    return loop.make_trainer(config, env, WHO, init=init, cycle=cycle, params_of=params_of, act=act, noise=noise)
 
-    def train_chunk(s: DDPGState, n_cycles: int):
-        """``n_cycles`` cycles (a multiple of ``config.cycles_per_eval``); metrics per cycle, plus
-        ``eval_return`` / ``eval_step`` per curve point reached. Steps past total_steps are trained but
-        not recorded in ``state.curve``."""
-        n = common.positive_int(WHO, "n_cycles", n_cycles)
-        if n % config.cycles_per_eval:
-            raise ValueError(
-                f"{WHO}: n_cycles {n} must be a multiple of cycles_per_eval {config.cycles_per_eval} "
-                f"(eval_every {config.eval_every} / (rollout_steps * num_envs) {config.cycle_steps})"
-            )
-        s, (metrics, rets, steps) = jax.lax.scan(period, s, None, length=n // config.cycles_per_eval)
-        metrics = jax.tree.map(lambda x: x.reshape((n,) + x.shape[2:]), metrics)
-        metrics["eval_return"] = rets
-        metrics["eval_step"] = steps
-        return s, metrics
 
-    def train(key, env_params, hparams: DDPGHParams) -> TrainOutput:
-        s = init(key, env_params, hparams)
-        s, metrics = train_chunk(s, config.n_cycles)
-        return TrainOutput(DDPGParams(s.actor, s.critic, s.obs_rms), s.curve, metrics)
-
-    return Trainer(config, noise, common.eval_grid(config.total_steps, config.eval_every), init, train_chunk,
-                   train, act)
+_critic_l2_predicate = critic_l2_predicate  # the name it had
 
 
 def exploration_summary(explore, steps) -> dict:

@@ -27,22 +27,23 @@ Ours:
   * Evaluation: the mean action (clipped), observations normalised with the current statistics.
 """
 import dataclasses
-import math
-from typing import Any, NamedTuple
+import functools
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 
-from lepjax import normalize
-from lepjax.agents import common
-from lepjax.evaluation import evaluate
+from lepjax import normalize, validation
+from lepjax.agents import common, loop
+from lepjax.agents import ppo_losses as losses
+from lepjax.agents.loop import Trainer, TrainOutput  # noqa: F401  (ppo.Trainer / ppo.TrainOutput)
+from lepjax.agents.ppo_losses import ADV_EPS, entropy, log_prob  # noqa: F401  (re-exported)
 from lepjax.nn import PPO_HIDDEN_GAIN, PPO_POLICY_GAIN, PPO_VALUE_GAIN, orthogonal, zeros
 from lepjax.nn.mlp import mlp_apply, mlp_init
 from lepjax.optim import adam, apply_updates, chain, clip_by_global_norm, linear_schedule
 from lepjax.pytree import pytree_dataclass
 
 WHO = "ppo"
-ADV_EPS = 1e-8  # ppo2 model.py: advs = (advs - advs.mean()) / (advs.std() + 1e-8)
 
 PRESETS = {
     # Baselines ppo2, defaults.py mujoco() + ppo2.learn() defaults.
@@ -55,8 +56,10 @@ PRESET_NAMES = tuple(PRESETS)
 
 
 @dataclasses.dataclass(frozen=True)
-class PPOConfig:
+class PPOConfig(loop.Schedule):
     """Static settings; numbers that may vary across lanes are in ``PPOHParams``."""
+
+    CYCLE = "n_steps * num_envs"
 
     preset: str = "baselines"
     hidden: tuple = (64, 64)
@@ -77,30 +80,21 @@ class PPOConfig:
     eval_episodes: int = 10
 
     def __post_init__(self):
-        if self.preset not in PRESETS:
-            raise ValueError(f"{WHO}: unknown preset {self.preset!r}; valid: {list(PRESET_NAMES)}")
-        object.__setattr__(self, "hidden", common.hidden_sizes(WHO, self.hidden))
-        for name in ("n_steps", "num_envs", "n_minibatches", "n_epochs", "total_steps", "eval_every",
-                     "eval_episodes"):
-            common.positive_int(WHO, name, getattr(self, name))
-        for name in ("adam_eps", "obs_clip", "reward_clip"):
-            common.positive_float(WHO, name, getattr(self, name))
+        validation.one_of(WHO, "preset", self.preset, PRESET_NAMES)
+        object.__setattr__(self, "hidden", validation.hidden_sizes(WHO, self.hidden))
+        validation.positive_fields(WHO, self, ints=("n_steps", "num_envs", "n_minibatches", "n_epochs", "total_steps",
+                                                    "eval_every", "eval_episodes"),
+                                   floats=("adam_eps", "obs_clip", "reward_clip"))
         if self.batch_size % self.n_minibatches:
             raise ValueError(
                 f"{WHO}: n_minibatches {self.n_minibatches} must divide the batch "
                 f"n_steps * num_envs = {self.batch_size}"
             )
-        if self.eval_every % self.batch_size:
-            raise ValueError(
-                f"{WHO}: eval_every {self.eval_every} must be a multiple of n_steps * num_envs = {self.batch_size}"
-            )
-        if self.total_steps % self.eval_every:
-            raise ValueError(
-                f"{WHO}: total_steps {self.total_steps} must be a multiple of eval_every {self.eval_every}"
-            )
+        self.check_schedule(WHO, f"{self.batch_size}")
 
     @property
     def batch_size(self) -> int:
+        """Transitions per update: n_steps * num_envs."""
         return self.n_steps * self.num_envs
 
     @property
@@ -108,27 +102,15 @@ class PPOConfig:
         return self.batch_size // self.n_minibatches
 
     @property
-    def cycles_per_eval(self) -> int:
-        return self.eval_every // self.batch_size
-
-    @property
-    def n_cycles(self) -> int:
-        return self.total_steps // self.batch_size
-
-    @property
-    def n_evals(self) -> int:
-        return self.total_steps // self.eval_every
+    def cycle_steps(self) -> int:
+        """Env steps per cycle (one update): the batch."""
+        return self.batch_size
 
 
 def make_config(preset: str = "baselines", **overrides) -> PPOConfig:
     """The ``preset`` config ("baselines") with ``overrides`` (PPOConfig fields)."""
-    if preset not in PRESETS:
-        raise ValueError(f"{WHO}: unknown preset {preset!r}; valid: {list(PRESET_NAMES)}")
-    valid = {f.name for f in dataclasses.fields(PPOConfig)} - {"preset"}
-    unknown = sorted(set(overrides) - valid)
-    if unknown:
-        raise ValueError(f"{WHO}: unknown config field(s) {unknown}; valid: {sorted(valid)}")
-    return PPOConfig(preset=preset, **{**PRESETS[preset]["config"], **overrides})
+    presets = {name: p["config"] for name, p in PRESETS.items()}
+    return validation.dataclass_from_preset(PPOConfig, WHO, presets, preset, overrides)
 
 
 @pytree_dataclass
@@ -145,27 +127,20 @@ class PPOHParams:
 
 
 def check_hparams(hp: PPOHParams) -> None:
+    """ValueError for a concrete out-of-range value (traced values pass)."""
     inf = float("inf")
-    common.check_range(WHO, "lr", hp.lr, 0.0, inf)
-    common.check_range(WHO, "clip", hp.clip, 0.0, inf, low_open=True)
-    common.check_range(WHO, "gamma", hp.gamma, 0.0, 1.0)
-    common.check_range(WHO, "lam", hp.lam, 0.0, 1.0)
-    common.check_range(WHO, "ent_coef", hp.ent_coef, 0.0, inf)
-    common.check_range(WHO, "vf_coef", hp.vf_coef, 0.0, inf)
-    common.check_range(WHO, "max_grad_norm", hp.max_grad_norm, 0.0, inf, low_open=True)
+    validation.check_range(WHO, "lr", hp.lr, 0.0, inf)
+    validation.check_range(WHO, "clip", hp.clip, 0.0, inf, low_open=True)
+    validation.check_range(WHO, "gamma", hp.gamma, 0.0, 1.0)
+    validation.check_range(WHO, "lam", hp.lam, 0.0, 1.0)
+    validation.check_range(WHO, "ent_coef", hp.ent_coef, 0.0, inf)
+    validation.check_range(WHO, "vf_coef", hp.vf_coef, 0.0, inf)
+    validation.check_range(WHO, "max_grad_norm", hp.max_grad_norm, 0.0, inf, low_open=True)
 
 
 def make_hparams(config: PPOConfig, **overrides) -> PPOHParams:
     """The preset's hyperparameters with ``overrides``, as float32 arrays (validated)."""
-    preset = PRESETS[config.preset]["hparams"]
-    unknown = sorted(set(overrides) - set(preset))
-    if unknown:
-        raise ValueError(f"{WHO}: unknown hyperparameter(s) {unknown}; valid: {sorted(preset)}")
-    values = {**preset, **overrides}
-    for k, v in values.items():
-        if jnp.ndim(v) != 0:
-            raise ValueError(f"{WHO}: {k} must be a scalar per lane (stack_params for lanes), got shape {jnp.shape(v)}")
-    hp = PPOHParams(**{k: jnp.asarray(v, jnp.float32) for k, v in values.items()})
+    hp = PPOHParams(**loop.preset_hparams(WHO, PRESETS[config.preset]["hparams"], overrides))
     check_hparams(hp)
     return hp
 
@@ -198,21 +173,6 @@ class PPOState:
     hparams: PPOHParams
 
 
-class TrainOutput(NamedTuple):
-    params: PPOParams
-    curve: jax.Array
-    metrics: dict
-
-
-class Trainer(NamedTuple):
-    config: PPOConfig
-    eval_steps: Any
-    init: Any
-    train_chunk: Any
-    train: Any
-    act: Any
-
-
 def policy_init(key, config, obs_size, act_size):
     mean = mlp_init(key, (obs_size, *config.hidden, act_size), hidden_init=orthogonal(PPO_HIDDEN_GAIN),
                     hidden_bias_init=zeros, final_init=orthogonal(PPO_POLICY_GAIN), final_bias_init=zeros)
@@ -232,20 +192,26 @@ def value_apply(params, obs):
     return mlp_apply(params, obs, activation=jnp.tanh)[..., 0]
 
 
-def log_prob(mean, log_std, action):
-    z = (action - mean) * jnp.exp(-log_std)
-    return jnp.sum(-0.5 * jnp.square(z) - log_std - 0.5 * math.log(2 * math.pi), axis=-1)
-
-
-def entropy(log_std):
-    return jnp.sum(log_std + 0.5 * math.log(2 * math.pi * math.e))
+def loss(config: PPOConfig, params, hp: PPOHParams, mb):
+    """ppo2's loss ``pg - ent_coef * entropy + vf_coef * vf`` of one minibatch ``mb`` (obs, action, logp,
+    value: the rollout's; adv, ret: GAE's; each (B, ...)) at ``params`` {"policy", "value"}; returns
+    (loss, {"pg_loss", "vf_loss", "entropy", "approx_kl", "clipfrac"})."""
+    mean = policy_mean(params["policy"], mb["obs"])
+    log_std = params["policy"]["log_std"]
+    logp = log_prob(mean, log_std, mb["action"])
+    pg, info = losses.policy_loss(logp, mb["logp"], losses.normalize_advantages(mb["adv"]), hp.clip)
+    v = value_apply(params["value"], mb["obs"])
+    vf = losses.value_loss(v, mb["value"], mb["ret"], hp.clip, clipped=config.clip_value_loss)
+    ent = entropy(log_std)
+    total = pg - hp.ent_coef * ent + hp.vf_coef * vf
+    return total, {"pg_loss": pg, "vf_loss": vf, "entropy": ent, **info}
 
 
 def make_train(config: PPOConfig, env) -> Trainer:
     """The PPO trainer of ``config`` on ``env`` (any ``lepjax.envs`` protocol object, not wrapped)."""
     if not isinstance(config, PPOConfig):
         raise ValueError(f"{WHO}: config must be a PPOConfig (make_config), got {type(config).__name__}")
-    common.check_env(env, WHO)
+    validation.check_env(env, WHO)
     obs_size, act_size = int(env.observation_size), int(env.action_size)
     E = config.num_envs
     train_env = common.auto_reset(env)
@@ -321,47 +287,15 @@ def make_train(config: PPOConfig, env) -> Trainer:
                       env_steps=s.env_steps + E, episode_return=jnp.where(done, 0.0, ep_ret))
         return s, out
 
-    def gae(hp, traj, last_value):
-        next_values = jnp.concatenate([traj["value"][1:], last_value[None]], axis=0)
-        stop = traj["terminated"] if config.bootstrap_truncation else traj["done"]
-        boot = jnp.where(traj["done"], jnp.where(stop, 0.0, traj["v_term"]), next_values)
-        delta = traj["reward"] + hp.gamma * boot - traj["value"]
-        cont = 1.0 - traj["done"].astype(jnp.float32)
-
-        def back(adv_next, inp):
-            d, c = inp
-            adv = d + hp.gamma * hp.lam * c * adv_next
-            return adv, adv
-
-        _, adv = jax.lax.scan(back, jnp.zeros_like(last_value), (delta, cont), reverse=True)
-        return adv, adv + traj["value"]
-
-    def loss_fn(params, hp, mb):
-        mean = policy_mean(params["policy"], mb["obs"])
-        log_std = params["policy"]["log_std"]
-        logp = log_prob(mean, log_std, mb["action"])
-        adv = mb["adv"]
-        adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + ADV_EPS)
-        ratio = jnp.exp(logp - mb["logp"])
-        pg = jnp.mean(jnp.maximum(-adv * ratio, -adv * jnp.clip(ratio, 1.0 - hp.clip, 1.0 + hp.clip)))
-        v = value_apply(params["value"], mb["obs"])
-        vf1 = jnp.square(v - mb["ret"])
-        if config.clip_value_loss:
-            v_clipped = mb["value"] + jnp.clip(v - mb["value"], -hp.clip, hp.clip)
-            vf = 0.5 * jnp.mean(jnp.maximum(vf1, jnp.square(v_clipped - mb["ret"])))
-        else:
-            vf = 0.5 * jnp.mean(vf1)
-        ent = entropy(log_std)
-        loss = pg - hp.ent_coef * ent + hp.vf_coef * vf
-        approx_kl = 0.5 * jnp.mean(jnp.square(logp - mb["logp"]))
-        clipfrac = jnp.mean((jnp.abs(ratio - 1.0) > hp.clip).astype(jnp.float32))
-        return loss, {"pg_loss": pg, "vf_loss": vf, "entropy": ent, "approx_kl": approx_kl, "clipfrac": clipfrac}
-
-    def cycle(s: PPOState, _):
+    def cycle(s: PPOState):
+        """One update: ``n_steps`` steps of the ``num_envs`` envs, GAE, ``n_epochs`` passes of
+        ``n_minibatches`` shuffled minibatches."""
         hp = s.hparams
         s, traj = jax.lax.scan(env_step, s, None, length=config.n_steps)  # leaves (T, E, ...)
         last_value = value_apply(s.value, s.obs_n)
-        adv, ret = gae(hp, traj, last_value)
+        stop = traj["terminated"] if config.bootstrap_truncation else traj["done"]
+        adv, ret = losses.gae(traj["reward"], traj["value"], traj["done"], stop, traj["v_term"], last_value,
+                              hp.gamma, hp.lam)
         flat = lambda x: x.reshape((config.batch_size,) + x.shape[2:])  # noqa: E731
         batch = {k: flat(traj[k]) for k in ("obs", "action", "logp", "value")}
         batch["adv"], batch["ret"] = flat(adv), flat(ret)
@@ -369,7 +303,7 @@ def make_train(config: PPOConfig, env) -> Trainer:
 
         def minibatch(carry, mb):
             params, opt_state = carry
-            grads, info = jax.grad(loss_fn, has_aux=True)(params, hp, mb)
+            grads, info = jax.grad(functools.partial(loss, config), has_aux=True)(params, hp, mb)
             upd, opt_state = opt.update(grads, opt_state, params)
             return (apply_updates(params, upd), opt_state), info
 
@@ -382,52 +316,20 @@ def make_train(config: PPOConfig, env) -> Trainer:
         key, k_epochs = jax.random.split(s.key)
         carry = ({"policy": s.policy, "value": s.value}, s.opt_state)
         (params, opt_state), info = jax.lax.scan(epoch, carry, jax.random.split(k_epochs, config.n_epochs))
-        n_done = jnp.sum(traj["done"])
         metrics = {k: jnp.mean(v) for k, v in info.items()}
-        metrics["episode_return"] = jnp.where(
-            n_done > 0, jnp.sum(traj["ended_return"]) / jnp.maximum(n_done, 1), jnp.nan)
-        metrics["episodes"] = n_done.astype(jnp.int32)
-        metrics["env_steps"] = s.env_steps
+        metrics.update(loop.episode_metrics(traj["ended_return"], traj["done"], s.env_steps))
         s = s.replace(policy=params["policy"], value=params["value"], opt_state=opt_state, key=key,
                       updates=s.updates + 1)
         return s, metrics
 
-    def period(s: PPOState, _):
-        s, metrics = jax.lax.scan(cycle, s, None, length=config.cycles_per_eval)
-        key, k_eval = jax.random.split(s.key)
-        params = PPOParams(s.policy, s.value, s.obs_rms)
-        ret = evaluate(env, lambda o: act(params, o), k_eval, s.env_params, config.eval_episodes)
-        idx = s.env_steps // config.eval_every - 1
-        s = s.replace(key=key, curve=s.curve.at[idx].set(ret, mode="drop"))
-        return s, (metrics, ret, s.env_steps)
-
-    def train_chunk(s: PPOState, n_cycles: int):
-        """``n_cycles`` updates (a multiple of ``config.cycles_per_eval``); metrics per update plus
-        ``eval_return`` / ``eval_step`` per curve point. Note the lr schedule ends at ``n_cycles`` total."""
-        n = common.positive_int(WHO, "n_cycles", n_cycles)
-        if n % config.cycles_per_eval:
-            raise ValueError(
-                f"{WHO}: n_cycles {n} must be a multiple of cycles_per_eval {config.cycles_per_eval} "
-                f"(eval_every {config.eval_every} / (n_steps * num_envs) {config.batch_size})"
-            )
-        s, (metrics, rets, steps) = jax.lax.scan(period, s, None, length=n // config.cycles_per_eval)
-        metrics = jax.tree.map(lambda x: x.reshape((n,) + x.shape[2:]), metrics)
-        metrics["eval_return"] = rets
-        metrics["eval_step"] = steps
-        return s, metrics
-
-    def train(key, env_params, hparams: PPOHParams) -> TrainOutput:
-        s = init(key, env_params, hparams)
-        s, metrics = train_chunk(s, config.n_cycles)
-        return TrainOutput(PPOParams(s.policy, s.value, s.obs_rms), s.curve, metrics)
-
-    return Trainer(config, common.eval_grid(config.total_steps, config.eval_every), init, train_chunk, train, act)
+    return loop.make_trainer(config, env, WHO, init=init, cycle=cycle, params_of=params_of, act=act)
 
 
 def params_of(state: PPOState) -> PPOParams:
+    """The acting params of a (chunked-training) state."""
     return PPOParams(state.policy, state.value, state.obs_rms)
 
 
 __all__ = ["PPOConfig", "PPOHParams", "PPOParams", "PPOState", "TrainOutput", "Trainer", "PRESETS",
            "PRESET_NAMES", "make_config", "make_hparams", "make_train", "check_hparams", "params_of",
-           "policy_init", "value_init", "policy_mean", "value_apply", "log_prob", "entropy"]
+           "policy_init", "value_init", "policy_mean", "value_apply", "log_prob", "entropy", "loss"]
