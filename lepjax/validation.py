@@ -31,19 +31,24 @@ def _prefix(who) -> str:
 
 # --------------------------------------------------------------------------- numbers
 
-def positive_int(who, name: str, value, *, allow=()) -> int:
-    """``value`` as a Python int >= 1 (or one of ``allow``, e.g. (-1,) for "never"); bools are refused."""
+def integer(who, name: str, value, *, low: int = 1, allow=()) -> int:
+    """``value`` as a Python int >= ``low`` (or one of ``allow``, e.g. (-1,) for "never"); bools are refused."""
     extra = f" (or one of {list(allow)})" if allow else ""
-    msg = f"{_prefix(who)}{name} must be a positive int{extra}, got "
+    msg = f"{_prefix(who)}{name} must be {'a positive int' if low == 1 else f'an int >= {low}'}{extra}, got "
     if isinstance(value, bool):
         raise ValueError(msg + repr(value))
     try:
         v = operator.index(value)
     except TypeError:
         raise ValueError(msg + repr(value)) from None
-    if v < 1 and v not in allow:
+    if v < low and v not in allow:
         raise ValueError(msg + str(v))
     return v
+
+
+def positive_int(who, name: str, value, *, allow=()) -> int:
+    """``integer(who, name, value, low=1, allow=allow)``: "<who>: <name> must be a positive int"."""
+    return integer(who, name, value, low=1, allow=allow)
 
 
 def positive_ints(who, name: str, value, *, min_len: int = 1) -> tuple:
@@ -171,14 +176,14 @@ def positive_fields(who, config, ints=(), floats=()) -> None:
         object.__setattr__(config, name, positive_float(who, name, getattr(config, name)))
 
 
-def dataclass_from_preset(cls, who, presets: dict, preset: str, overrides: dict):
+def dataclass_from_preset(cls, who, presets: dict, preset: str, overrides: dict, *, what="config field"):
     """``cls(preset=preset, **{**presets[preset], **overrides})`` after checking the preset name and
-    the override names (``cls``'s fields other than ``preset``)."""
+    the override names (``cls``'s fields other than ``preset``; ``what`` they are called in errors)."""
     one_of(who, "preset", preset, tuple(presets))
     valid = sorted({f.name for f in dataclasses.fields(cls)} - {"preset"})
-    known_keys(who, "config field", overrides, valid)
+    known_keys(who, what, overrides, valid)
     return cls(preset=preset, **{**presets[preset], **overrides})
 
 
-__all__ = ["concrete", "positive_int", "positive_ints", "hidden_sizes", "positive_float", "check_range", "scalar",
+__all__ = ["concrete", "integer", "positive_int", "positive_ints", "hidden_sizes", "positive_float", "check_range", "scalar",
            "scalar_param", "ENV_ATTRS", "check_env", "one_of", "known_keys", "keyword_checked", "positive_fields", "dataclass_from_preset"]

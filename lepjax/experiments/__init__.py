@@ -60,7 +60,7 @@ def config(fig: str, preset: str, **overrides):
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; valid: {list(PRESETS)}")
     if fig == "fig1":
-        return {"preset": preset, **overrides}
+        return _fig1().make_config(preset, overrides)
     return compare.preset("fig6" if fig == "fig7" else fig, preset, **overrides)
 
 
