@@ -55,6 +55,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from lepjax.validation import integer, positive_int
+
 AXIS = "lanes"
 
 
@@ -93,15 +95,9 @@ def lane_count(tree, who: str = "lane_count") -> int:
     return counts.pop()
 
 
-def _check_devices(n_devices, who):
-    if isinstance(n_devices, bool) or not isinstance(n_devices, (int, np.integer)) or n_devices < 1:
-        raise ValueError(f"{who}: n_devices must be a positive int, got {n_devices!r}")
-    return int(n_devices)
-
-
 def check_divisible(tree, n_devices: int, who: str = "shard_lanes") -> int:
     """The lane count of ``tree``; ValueError naming both counts unless ``n_devices`` divides it."""
-    n_devices = _check_devices(n_devices, who)
+    n_devices = positive_int(who, "n_devices", n_devices)
     n = lane_count(tree, who)
     if n % n_devices:
         raise ValueError(
@@ -116,7 +112,7 @@ def pad_lanes(tree, n_devices: int):
     """``(padded, n_real)``: every leaf padded along the lane axis to the next multiple of
     ``n_devices`` with copies of lane 0 (unchanged if it divides already); ``unpad(out, n_real)``
     drops the extra lanes again. Works for typed PRNG key arrays too."""
-    n_devices = _check_devices(n_devices, "pad_lanes")
+    n_devices = positive_int("pad_lanes", "n_devices", n_devices)
     n = lane_count(tree, "pad_lanes")
     extra = (-n) % n_devices
     if extra == 0:
@@ -131,8 +127,7 @@ def pad_lanes(tree, n_devices: int):
 
 def unpad(tree, n_real: int):
     """The first ``n_real`` lanes of every leaf (undoes ``pad_lanes``)."""
-    if isinstance(n_real, bool) or not isinstance(n_real, (int, np.integer)) or n_real < 1:
-        raise ValueError(f"unpad: n_real must be a positive int, got {n_real!r}")
+    positive_int("unpad", "n_real", n_real)
     n = lane_count(tree, "unpad")
     if n_real > n:
         raise ValueError(f"unpad: n_real {n_real} exceeds the {n} lanes of the pytree")
@@ -154,8 +149,10 @@ def _as_tuple(argnums, who, name):
         return ()
     nums = (argnums,) if isinstance(argnums, (int, np.integer)) else tuple(argnums)
     for i in nums:
-        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or i < 0:
-            raise ValueError(f"{who}: {name} must hold non-negative ints, got {argnums!r}")
+        try:
+            integer(who, name, i, low=0)
+        except ValueError:
+            raise ValueError(f"{who}: {name} must hold non-negative ints, got {argnums!r}") from None
     return tuple(sorted(set(int(i) for i in nums)))
 
 

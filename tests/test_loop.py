@@ -28,7 +28,7 @@ class Line:
 
 
 @dataclasses.dataclass(frozen=True)
-class ToyConfig(loop.Schedule):
+class ToyConfig(loop.AgentConfig):
     CYCLE = "steps_per_cycle"
     steps_per_cycle: int = 10
     total_steps: int = 60

@@ -12,6 +12,11 @@ Every agent has the same API::
     trainer.act(out.params, obs)                      # deterministic action for one observation
     common.save_state(path, state); common.load_state(path, like=state)
 
+Modules: ``loop`` (the chunked training loop and config scaffolding every agent shares: ``init`` /
+``cycle`` / ``params_of`` / ``act`` in, ``Trainer`` out), ``ddpg`` (+ ``ddpg_networks``), ``ppo`` (+
+``ppo_losses``: GAE and the losses as pure functions), ``common`` (environment wrapping, tree helpers,
+checkpoints). Input checks: ``lepjax.validation``.
+
 Lanes: ``jax.vmap`` over keys (seeds), ``env_params`` (task instances) and ``hp`` (hyperparameter
 values, ``lepjax.exploration.stack_params`` to stack) — any combination, flattened to one axis.
 
@@ -26,7 +31,7 @@ Pass the plain environment: the agents wrap it in ``lepjax.envs.AutoReset`` for 
 evaluation episodes (``lepjax.evaluation``) on it directly. ``env.sample_params`` is not used by the
 agents (``env_params`` are an argument).
 """
-from lepjax.agents import common, ddpg, ppo
+from lepjax.agents import common, ddpg, loop, ppo
 from lepjax.agents.common import load_state, save_state
 
-__all__ = ["common", "ddpg", "ppo", "save_state", "load_state"]
+__all__ = ["common", "ddpg", "loop", "ppo", "save_state", "load_state"]

@@ -93,10 +93,12 @@ PRESET_NAMES = tuple(PRESETS)
 
 
 @dataclasses.dataclass(frozen=True)
-class DDPGConfig(loop.Schedule):
+class DDPGConfig(loop.AgentConfig):
     """Static settings (shapes, loop lengths, choices). Numbers that may vary across lanes are in
     ``DDPGHParams``. Build with ``make_config(preset, **overrides)``; validated on construction."""
 
+    WHO = WHO
+    PRESETS = {name: p["config"] for name, p in PRESETS.items()}
     CYCLE = "rollout_steps * num_envs"
 
     preset: str = "baselines"
@@ -153,19 +155,16 @@ class DDPGConfig(loop.Schedule):
         validation.positive_fields(WHO, self, floats=("obs_clip",))
 
     @property
-    def noise_name(self) -> str:
-        return self.exploration if isinstance(self.exploration, str) else self.exploration.name
-
-    @property
     def cycle_steps(self) -> int:
         """Transitions collected per cycle: rollout_steps * num_envs."""
         return self.rollout_steps * self.num_envs
 
+    @property
+    def noise_name(self) -> str:
+        return self.exploration if isinstance(self.exploration, str) else self.exploration.name
 
-def make_config(preset: str = "baselines", **overrides) -> DDPGConfig:
-    """The ``preset`` ("baselines" or "lillicrap") config with ``overrides`` (DDPGConfig fields)."""
-    presets = {name: p["config"] for name, p in PRESETS.items()}
-    return validation.dataclass_from_preset(DDPGConfig, WHO, presets, preset, overrides)
+
+make_config = DDPGConfig.from_preset  # (preset="baselines" or "lillicrap", **DDPGConfig fields) -> DDPGConfig
 
 
 @pytree_dataclass

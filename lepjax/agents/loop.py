@@ -30,15 +30,25 @@ import jax.numpy as jnp
 import numpy as np
 
 from lepjax.evaluation import evaluate
-from lepjax.validation import known_keys, positive_int, scalar
+from lepjax.validation import dataclass_from_preset, known_keys, positive_int, scalar
 
 
-class Schedule:
-    """Mixin of the agents' frozen config dataclasses: the loop's lengths from the fields
-    ``total_steps``, ``eval_every`` (env steps, all envs of a lane together) and the property
-    ``cycle_steps`` (env steps per cycle); ``CYCLE`` names the latter's formula in messages."""
+class AgentConfig:
+    """Mixin of the agents' frozen config dataclasses (a ``preset`` field first): presets and the loop's
+    lengths. Class attributes: ``WHO`` (the agent's name in messages), ``PRESETS`` ({name: field
+    overrides}, the first the default) and ``CYCLE`` (the formula of ``cycle_steps``, for messages);
+    fields ``total_steps``, ``eval_every`` (env steps, all envs of a lane together); property
+    ``cycle_steps`` (env steps per cycle)."""
 
+    WHO = "agent"
+    PRESETS = {}
     CYCLE = "cycle_steps"
+
+    @classmethod
+    def from_preset(cls, preset: str = None, **overrides):
+        """The ``preset`` config (default: the first of ``PRESETS``) with ``overrides`` (fields), validated."""
+        preset = next(iter(cls.PRESETS)) if preset is None else preset
+        return dataclass_from_preset(cls, cls.WHO, cls.PRESETS, preset, overrides)
 
     @property
     def cycles_per_eval(self) -> int:
@@ -101,7 +111,7 @@ class Trainer(NamedTuple):
     noise: Any = None  # DDPG: the exploration process (a NoiseProcess); PPO: None (the policy explores)
 
 
-def make_trainer(config: Schedule, env, who: str, *, init, cycle, params_of, act, noise=None) -> Trainer:
+def make_trainer(config: AgentConfig, env, who: str, *, init, cycle, params_of, act, noise=None) -> Trainer:
     """The ``Trainer`` of an agent's ``init`` / ``cycle`` / ``params_of`` / ``act`` (module docstring);
     ``env``: the plain (unwrapped) environment the evaluation episodes run on."""
 
@@ -137,4 +147,4 @@ def make_trainer(config: Schedule, env, who: str, *, init, cycle, params_of, act
     return Trainer(config, eval_grid(config.total_steps, config.eval_every), init, train_chunk, train, act, noise)
 
 
-__all__ = ["Schedule", "Trainer", "TrainOutput", "episode_metrics", "eval_grid", "make_trainer", "preset_hparams"]
+__all__ = ["AgentConfig", "Trainer", "TrainOutput", "episode_metrics", "eval_grid", "make_trainer", "preset_hparams"]

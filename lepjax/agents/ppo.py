@@ -56,9 +56,11 @@ PRESET_NAMES = tuple(PRESETS)
 
 
 @dataclasses.dataclass(frozen=True)
-class PPOConfig(loop.Schedule):
+class PPOConfig(loop.AgentConfig):
     """Static settings; numbers that may vary across lanes are in ``PPOHParams``."""
 
+    WHO = WHO
+    PRESETS = {name: p["config"] for name, p in PRESETS.items()}
     CYCLE = "n_steps * num_envs"
 
     preset: str = "baselines"
@@ -107,10 +109,7 @@ class PPOConfig(loop.Schedule):
         return self.batch_size
 
 
-def make_config(preset: str = "baselines", **overrides) -> PPOConfig:
-    """The ``preset`` config ("baselines") with ``overrides`` (PPOConfig fields)."""
-    presets = {name: p["config"] for name, p in PRESETS.items()}
-    return validation.dataclass_from_preset(PPOConfig, WHO, presets, preset, overrides)
+make_config = PPOConfig.from_preset  # (preset="baselines", **PPOConfig fields) -> PPOConfig
 
 
 @pytree_dataclass

@@ -23,7 +23,7 @@ from lepjax.validation import concrete, keyword_checked, positive_int
 
 # Pink noise, the exponent Eberhard et al. 2023 recommend as the default.
 PINK_BETA = 1.0
-BOUNDS = {"sigma": dict(low=0.0), "beta": dict(low=0.0)}
+FIELDS = {"sigma": (DEFAULT_SIGMA, dict(low=0.0)), "beta": (PINK_BETA, dict(low=0.0))}  # field: (default, bounds)
 
 
 @pytree_dataclass
@@ -41,14 +41,7 @@ class ColoredState:
     sequence: jax.Array
 
 
-def make_params(sigma=DEFAULT_SIGMA, beta=PINK_BETA) -> ColoredParams:
-    """Validated colored-noise params (float32 arrays)."""
-    return P.build_params(ColoredParams, "colored", BOUNDS, sigma=sigma, beta=beta)
-
-
-def check_params(params: ColoredParams, action_size: int) -> None:
-    """ValueError for a bad shape or (concrete) negative sigma / beta."""
-    P.check_params("colored", params, action_size, BOUNDS)
+make_params, check_params = P.param_functions(ColoredParams, "colored", FIELDS)
 
 
 def draw_sequence(key, beta, length: int, action_size: int) -> jax.Array:

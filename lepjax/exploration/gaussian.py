@@ -11,7 +11,7 @@ from lepjax.exploration.params import DEFAULT_SIGMA
 from lepjax.pytree import pytree_dataclass
 from lepjax.validation import keyword_checked, positive_int
 
-BOUNDS = {"sigma": dict(low=0.0)}
+FIELDS = {"sigma": (DEFAULT_SIGMA, dict(low=0.0))}  # field: (default, bounds)
 
 
 @pytree_dataclass
@@ -21,14 +21,7 @@ class GaussianParams:
     sigma: jax.Array
 
 
-def make_params(sigma=DEFAULT_SIGMA) -> GaussianParams:
-    """Validated Gaussian params (float32 arrays)."""
-    return P.build_params(GaussianParams, "gaussian", BOUNDS, sigma=sigma)
-
-
-def check_params(params: GaussianParams, action_size: int) -> None:
-    """ValueError for a bad shape or (concrete) negative sigma."""
-    P.check_params("gaussian", params, action_size, BOUNDS)
+make_params, check_params = P.param_functions(GaussianParams, "gaussian", FIELDS)
 
 
 def make_gaussian(action_size: int) -> NoiseProcess:

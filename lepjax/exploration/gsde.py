@@ -24,7 +24,7 @@ from lepjax.validation import keyword_checked, positive_int
 GSDE_SIGMA = math.exp(-3.0)
 # Stable-Baselines3 default sde_sample_freq = -1: draw the matrix only at the start (here: episode).
 SDE_SAMPLE_FREQ = -1
-BOUNDS = {"sigma": dict(low=0.0)}
+FIELDS = {"sigma": (GSDE_SIGMA, dict(low=0.0))}  # field: (default, bounds)
 
 
 @pytree_dataclass
@@ -42,14 +42,7 @@ class GSDEState:
     matrix: jax.Array
 
 
-def make_params(sigma=GSDE_SIGMA) -> GSDEParams:
-    """Validated gSDE params (float32 arrays)."""
-    return P.build_params(GSDEParams, "gsde", BOUNDS, sigma=sigma)
-
-
-def check_params(params: GSDEParams, action_size: int) -> None:
-    """ValueError for a bad shape or (concrete) negative sigma."""
-    P.check_params("gsde", params, action_size, BOUNDS)
+make_params, check_params = P.param_functions(GSDEParams, "gsde", FIELDS)
 
 
 def make_gsde(action_size: int, feature_size: int, sde_sample_freq: int = SDE_SAMPLE_FREQ, feature_fn=None):

@@ -19,8 +19,8 @@ from lepjax.validation import check_range, keyword_checked, positive_int
 # Lillicrap et al. 2016, Sec. 7. dt is the noise's own time step, not the environment's.
 THETA = 0.15
 DT = 1e-2
-BOUNDS = {"sigma": dict(low=0.0), "theta": dict(low=0.0, low_open=True), "dt": dict(low=0.0, low_open=True),
-          "mu": {}}
+FIELDS = {"sigma": (DEFAULT_SIGMA, dict(low=0.0)), "theta": (THETA, dict(low=0.0, low_open=True)),
+          "dt": (DT, dict(low=0.0, low_open=True)), "mu": (0.0, {})}  # field: (default, bounds)
 
 
 @pytree_dataclass
@@ -45,22 +45,12 @@ class OUState:
     x: jax.Array
 
 
-def make_params(sigma=DEFAULT_SIGMA, theta=THETA, dt=DT, mu=0.0) -> OUParams:
-    """Validated OU params (float32 arrays)."""
-    params = P.build_params(OUParams, "ou", BOUNDS, sigma=sigma, theta=theta, dt=dt, mu=mu)
-    _check_stable(params)
-    return params
-
-
 def _check_stable(params: OUParams) -> None:
     name = "ou theta * dt (the chain diverges unless < 2)"
     check_range(None, name, params.theta * params.dt, high=2.0, high_open=True)
 
 
-def check_params(params: OUParams, action_size: int) -> None:
-    """ValueError for a bad shape or (concrete) out-of-range value."""
-    P.check_params("ou", params, action_size, BOUNDS)
-    _check_stable(params)
+make_params, check_params = P.param_functions(OUParams, "ou", FIELDS, extra_check=_check_stable)
 
 
 def stationary_variance(params: OUParams) -> jax.Array:

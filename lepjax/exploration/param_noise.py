@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 
 from lepjax.exploration.base import NoiseProcess
-from lepjax.exploration.params import as_param, build_params
+from lepjax.exploration.params import as_param
 from lepjax.pytree import pytree_dataclass
 from lepjax.validation import keyword_checked, positive_int, scalar
 
@@ -57,9 +57,9 @@ class ParamNoiseState:
 
 def make_params(sigma=DESIRED_ACTION_STDDEV, initial_stddev=None, adoption_coefficient=ADOPTION_COEFFICIENT):
     """Validated params; ``initial_stddev`` defaults to ``sigma`` (Baselines' "adaptive-param_sigma")."""
-    initial_stddev = sigma if initial_stddev is None else initial_stddev
-    params = build_params(ParamNoiseParams, "param_noise", BOUNDS, sigma=sigma, initial_stddev=initial_stddev,
-                          adoption_coefficient=adoption_coefficient)
+    values = {"sigma": sigma, "initial_stddev": sigma if initial_stddev is None else initial_stddev,
+              "adoption_coefficient": adoption_coefficient}
+    params = ParamNoiseParams(**{f: as_param(f"param_noise {f}", values[f], **b) for f, b in BOUNDS.items()})
     check_params(params)
     return params
 

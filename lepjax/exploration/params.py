@@ -1,6 +1,9 @@
 """Helpers for the params of exploration processes: the shared default noise scale, stacking lanes,
-and building / checking params from one table of ranges per process (the checks: ``lepjax.validation``).
+and a process' ``make_params`` / ``check_params`` from one table of defaults and bounds (the checks
+themselves: ``lepjax.validation``).
 """
+import inspect
+
 import jax
 import jax.numpy as jnp
 
@@ -40,18 +43,34 @@ def check_param_shape(process: str, params, action_size: int) -> None:
             )
 
 
-def build_params(cls, process: str, bounds: dict, **values):
-    """``cls(field=as_param(...), ...)`` for every field of ``bounds`` ({field: as_param bounds}),
-    named "<process> <field>" in errors."""
-    return cls(**{f: as_param(f"{process} {f}", values[f], **b) for f, b in bounds.items()})
+def param_functions(cls, process: str, fields: dict, *, extra_check=None):
+    """``(make_params, check_params)`` of a process whose params ``cls`` hold the float32 arrays of
+    ``fields`` ({field: (default, bounds)}, bounds as for ``as_param``; errors name "<process> <field>").
+
+    ``make_params(**values)`` (signature: the fields with their defaults) builds validated params;
+    ``check_params(params, action_size)`` checks a params pytree's shapes (``check_param_shape``) and
+    (concrete) values; ``extra_check(params)``, if given, runs at the end of both."""
+    sig = inspect.Signature([inspect.Parameter(f, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=d)
+                             for f, (d, _) in fields.items()])
+
+    def make_params(*args, **kwargs):
+        values = sig.bind(*args, **kwargs)
+        values.apply_defaults()
+        params = cls(**{f: as_param(f"{process} {f}", values.arguments[f], **b) for f, (_, b) in fields.items()})
+        if extra_check is not None:
+            extra_check(params)
+        return params
+
+    def check_params(params, action_size: int) -> None:
+        check_param_shape(process, params, action_size)
+        for f, (_, b) in fields.items():
+            as_param(f"{process} {f}", getattr(params, f), **b)
+        if extra_check is not None:
+            extra_check(params)
+
+    make_params.__signature__ = sig
+    make_params.__doc__ = f"Validated {process} params ({cls.__name__}, float32 arrays)."
+    return make_params, check_params
 
 
-def check_params(process: str, params, action_size: int, bounds: dict) -> None:
-    """ValueError for a leaf of a bad shape (``check_param_shape``) or a (concrete) field outside its
-    ``bounds`` (as in ``build_params``)."""
-    check_param_shape(process, params, action_size)
-    for f, b in bounds.items():
-        as_param(f"{process} {f}", getattr(params, f), **b)
-
-
-__all__ = ["DEFAULT_SIGMA", "stack_params", "as_param", "check_param_shape", "build_params", "check_params"]
+__all__ = ["DEFAULT_SIGMA", "stack_params", "as_param", "check_param_shape", "param_functions"]

@@ -40,16 +40,16 @@ class Fig1Config:
     n_queries: int = 64
     history_lengths: tuple = (0, 1, 2, 3, 5, 8)  # k: transitions of history before the query state
     action_noise_std: float = ACTION_NOISE_STD
-    action_repr: str = "direction"
     query_box: float = QUERY_BOX
     query_min_ahead: float = QUERY_MIN_AHEAD
     visit_bw: float = VISIT_BW
     grid_points: int = GRID_POINTS
+    action_repr: str = "direction"  # the LEP's (package docstring)
     lep_h: int = 10
     lep_hidden: int = 32
+    lep_lr: float = LEP_LR
     lep_steps: int = 3000
     lep_batch: int = 64
-    lep_lr: float = LEP_LR
     lep_eval_every: int = 500
     lep_val_windows: int = 512
 
