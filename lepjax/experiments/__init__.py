@@ -48,12 +48,14 @@ def _campaign_figs(fig: str) -> tuple:
 
 
 def config(fig: str, preset: str, pairs=()):
-    """The campaign config that makes ``fig`` (or "all") at ``preset``, with ``--set`` pairs applied."""
+    """The config that makes ``fig`` (or "all") at ``preset``, with ``--set`` pairs applied: a
+    ``Fig1Config`` for fig1, else the campaign's ``CampaignConfig``."""
     from lepjax.experiments import configs  # noqa: PLC0415
 
     _check(fig)
     if fig == "fig1":
-        raise ValueError("fig1 is not a campaign figure (experiments.reproduce('fig1', ...) runs it)")
+        return _fig1().make_config("paper" if preset == "paper3" else preset,
+                                   dict(configs.parse_overrides(_fig1().Fig1Config, pairs)))
     return configs.with_overrides(configs.preset(preset, figures=_campaign_figs(fig)), pairs)
 
 
@@ -66,7 +68,7 @@ def reproduce(fig: str, preset: str = "quick", out="runs", *, pairs=(), budget_s
     t0, start = time.perf_counter(), datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     if fig == "fig1":
         d = run_dir("fig1", out)
-        summary = _fig1().run(d, preset, verbose=verbose)
+        summary = _fig1().run(d, "paper" if preset == "paper3" else preset, verbose=verbose)  # fig1 has no seeds
         _fig1().plot(d)
         return {"finished": True, "out": str(out), "summary": summary}
     if fig == "all" and verbose:
