@@ -7,7 +7,7 @@
   run_times("runs/paper")            wall, compile and training seconds, env-steps/s and peak memory
                                      of every finished unit of the campaigns stored there
 
-The programs are the ones ``experiments/bench_env.py`` and ``experiments/bench_train.py`` time (those
+The programs are the ones ``experiments/bench/bench_env.py`` and ``experiments/bench/bench_train.py`` time (those
 scripts add the plain-MuJoCo C baseline, batch and lane sweeps, compilation in several processes and
 the CPU fusion-emitter check). Rates are wall-clock: ``block_until_ready`` after every timed call, the
 median of ``repeats`` calls after one warm-up call.

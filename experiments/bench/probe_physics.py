@@ -25,11 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "experiments"))
-sys.path.insert(0, str(REPO))
-
-import bench_env as B  # noqa: E402  (imports lepjax, which sets XLA_FLAGS)
+import bench_env as B  # noqa: E402  (its sibling script; imports lepjax, which sets XLA_FLAGS)
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import mujoco  # noqa: E402

@@ -24,10 +24,6 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
 import lepjax  # noqa: E402,F401
 
 import jax  # noqa: E402

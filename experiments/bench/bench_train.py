@@ -42,10 +42,8 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 os.environ.setdefault("LEPJAX_CACHE_DIR", str(REPO / ".jax_cache"))
-if str(REPO) not in sys.path:  # the device copy of the repo has lepjax uninstalled
-    sys.path.insert(0, str(REPO))
 
 import lepjax  # noqa: E402,F401  (sets XLA_FLAGS and float32 matmul precision before jax is used)
 

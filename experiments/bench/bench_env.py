@@ -41,10 +41,8 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 os.environ.setdefault("LEPJAX_CACHE_DIR", str(REPO / ".jax_cache"))
-if str(REPO) not in sys.path:  # the device copy of the repo has lepjax uninstalled
-    sys.path.insert(0, str(REPO))
 
 import lepjax  # noqa: E402,F401  (sets XLA_FLAGS before jax is used)
 
@@ -277,16 +275,9 @@ def fusion_experiment(args):
 
 # -- report ---------------------------------------------------------------------------------------------
 def _git_commit():
-    if os.environ.get("BENCH_GIT_COMMIT"):
-        return os.environ["BENCH_GIT_COMMIT"]
-    try:
-        c = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True, text=True,
-                           check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain"], capture_output=True,
-                               text=True).stdout.strip()
-        return c + ("+dirty" if dirty else "")
-    except Exception:  # no git on the device copy
-        return None
+    from lepjax.io import git_commit  # noqa: PLC0415
+
+    return os.environ.get("BENCH_GIT_COMMIT") or git_commit()
 
 
 def _fmt(x, nd=0):
