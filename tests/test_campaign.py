@@ -73,7 +73,7 @@ def test_config_validation_and_set_parsing():
         configs.preset("huge")
     with pytest.raises(ValueError, match="multiple of a DDPG cycle"):
         configs.preset("paper", eval_every=1000)
-    with pytest.raises(ValueError, match="instances must be 4"):
+    with pytest.raises(ValueError, match="instances must be a sequence of >= 4"):
         configs.preset("paper", instances=(1, 2))
     cfg = configs.with_overrides(configs.preset("tiny"), ["seeds=2", "gaussian=0.1,0.3", "ppo=false", "figures=fig3,fig6"])
     assert (cfg.seeds, cfg.gaussian, cfg.ppo, cfg.figures) == (2, (0.1, 0.3), False, ("fig3", "fig6"))
@@ -109,7 +109,7 @@ def test_unit_dir_is_all_or_nothing(tmp_path):
         (d / "a.txt").write_text("ok")
     assert records.is_done(tmp_path, "u") and records.read_record(tmp_path, "u") == {"x": 1}
     (tmp_path / "u" / "record.json").write_text('{"x": ')
-    with pytest.raises(records.BadFile, match=r"u.*record.json.*unreadable.*delete"):
+    with pytest.raises(records.BadFile, match=r"u.*record.json is truncated or corrupt.*delete"):
         records.read_record(tmp_path, "u")
 
 

@@ -25,9 +25,10 @@ transitions; Baselines: 50 per 100, i.e. one per 2) and store the replay in floa
 of issue 14 (BENCHMARKS.md, "The campaign").
 """
 import dataclasses
-import math
 
-import numpy as np
+from lepjax import validation as V
+
+WHO = "config"
 
 FIGS = ("fig3", "fig4", "fig5", "fig6")
 """Figures with runs of their own; fig7 pools fig6's runs over every parametrization."""
@@ -121,42 +122,34 @@ class CampaignConfig:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
             if f.type in (int, "int"):
-                if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-                    raise ValueError(f"config: {f.name} must be an int, got {v!r}")
                 low = 0 if f.name in ("seed", "instance_seed", "pipe_instance_seed", "unit_lanes") else 1
-                if v < low:
-                    raise ValueError(f"config: {f.name} must be >= {low}, got {v!r}")
-                object.__setattr__(self, f.name, int(v))
+                object.__setattr__(self, f.name, V.integer(WHO, f.name, getattr(self, f.name), low=low))
             elif f.type in (float, "float"):
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                    raise ValueError(f"config: {f.name} must be a finite number > 0, got {v!r}")
-                object.__setattr__(self, f.name, float(v))
-            elif f.type in (bool, "bool") and not isinstance(v, bool):
-                raise ValueError(f"config: {f.name} must be true or false, got {v!r}")
+                V.positive_fields(WHO, self, floats=(f.name,))
+            elif f.type in (bool, "bool") and not isinstance(getattr(self, f.name), bool):
+                raise ValueError(f"{WHO}: {f.name} must be true or false, got {getattr(self, f.name)!r}")
         figs = tuple(self.figures)
-        bad = [f for f in figs if f not in FIGS]
-        if bad or not figs or len(set(figs)) != len(figs):
-            raise ValueError(f"config: figures must be distinct names out of {list(FIGS)}, got {list(figs)}")
+        for fig in figs:
+            V.one_of(WHO, "figure", fig, FIGS)
+        if not figs or len(set(figs)) != len(figs):
+            raise ValueError(f"{WHO}: figures must be distinct names out of {list(FIGS)}, got {list(figs)}")
         object.__setattr__(self, "figures", tuple(f for f in FIGS if f in figs))
-        inst = tuple(self.instances)
-        if len(inst) != len(FIGS) or any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) or i < 1
-                                         for i in inst):
-            raise ValueError(f"config: instances must be {len(FIGS)} positive ints (per figure {list(FIGS)}), "
+        inst = V.positive_ints(WHO, "instances", self.instances, min_len=len(FIGS))
+        if len(inst) != len(FIGS):
+            raise ValueError(f"{WHO}: instances must be {len(FIGS)} positive ints (per figure {list(FIGS)}), "
                              f"got {list(inst)}")
-        object.__setattr__(self, "instances", tuple(int(i) for i in inst))
+        object.__setattr__(self, "instances", inst)
         for name in ("gaussian", "ou", "pink", "gsde", "param_noise"):
-            vals = tuple(float(v) for v in getattr(self, name))
-            if any(not v > 0 for v in vals) or len(set(vals)) != len(vals):
-                raise ValueError(f"config: {name} sigmas must be distinct numbers > 0, got {list(vals)}")
+            vals = tuple(V.positive_float(WHO, name, v) for v in getattr(self, name))
+            if len(set(vals)) != len(vals):
+                raise ValueError(f"{WHO}: {name} sigmas must be distinct, got {list(vals)}")
             object.__setattr__(self, name, vals)
-        hs = tuple(getattr(self, "lep_h"))
-        if any(isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1 for h in hs) or len(set(hs)) != len(hs):
-            raise ValueError(f"config: lep_h must be distinct positive ints, got {list(hs)}")
-        object.__setattr__(self, "lep_h", tuple(int(h) for h in hs))
-        if self.replay_dtype not in ("float32", "float16"):
-            raise ValueError(f"config: replay_dtype must be float32 or float16, got {self.replay_dtype!r}")
+        hs = V.positive_ints(WHO, "lep_h", self.lep_h, min_len=0)
+        if len(set(hs)) != len(hs):
+            raise ValueError(f"{WHO}: lep_h must be distinct positive ints, got {list(hs)}")
+        object.__setattr__(self, "lep_h", hs)
+        V.one_of(WHO, "replay_dtype", self.replay_dtype, ("float32", "float16"))
         for name in ("total_steps", "pipe_steps"):
             if getattr(self, name) % self.eval_every:
                 raise ValueError(f"config: {name} {getattr(self, name)} must be a multiple of eval_every {self.eval_every}")
@@ -218,13 +211,7 @@ PRESET_NAMES = tuple(PRESETS)
 
 def preset(name: str, **overrides) -> CampaignConfig:
     """The ``name`` preset (``PRESETS``) with ``overrides`` (CampaignConfig fields)."""
-    if name not in PRESETS:
-        raise ValueError(f"unknown preset {name!r}; valid: {list(PRESET_NAMES)}")
-    valid = {f.name for f in dataclasses.fields(CampaignConfig)} - {"preset"}
-    unknown = sorted(set(overrides) - valid)
-    if unknown:
-        raise ValueError(f"config: unknown field(s) {unknown}; valid: {sorted(valid)}")
-    return CampaignConfig(preset=name, **{**PRESETS[name], **overrides})
+    return V.dataclass_from_preset(CampaignConfig, WHO, PRESETS, name, overrides, what="field")
 
 
 def parse_value(cls, key: str, text: str):
