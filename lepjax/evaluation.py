@@ -3,8 +3,11 @@
 ``evaluate(env, policy, key, env_params, n_episodes)`` runs ``n_episodes`` full episodes of
 ``env.episode_length`` steps on a separate copy of the environment (it never touches a training
 env state), acting with the deterministic ``policy(obs) -> action`` (clipped to [-1, 1], the
-protocol's range), and returns the mean undiscounted return. Rewards after a termination are not
-counted (``lepjax.envs.rollout``'s ``alive`` mask). Pure and single-lane: jit / vmap it.
+protocol's range), and returns the mean undiscounted return. Rewards after the episode's end are not
+counted (``lepjax.envs.rollout``'s ``alive`` mask): after a termination, and after truncation at the
+instance's own length, which in the multi-task KUKA env (``envs.make("kuka")``, static length 500)
+is shorter for reach / force instances (300). Normalise per lane with ``envs.episode_length_of(env,
+params)``. Pure and single-lane: jit / vmap it.
 """
 import jax
 import jax.numpy as jnp

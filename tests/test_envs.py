@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lepjax.envs import AutoReset, make, physical_success, rollout, threshold
+from lepjax.envs import AutoReset, episode_length_of, make, physical_success, rollout, threshold
 from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
 from lepjax.envs.pointmass import pointmass_expert
@@ -78,11 +78,19 @@ def test_joint_torque_is_policy_plus_gravity():
         np.testing.assert_allclose(first, expected, atol=1e-3, rtol=1e-5)
 
 
-def test_table_only_in_contact_tasks():
-    for name in KUKA:
+def test_one_model_with_the_table_placed_per_task():
+    """Every KUKA env shares one scene: the table is at TABLE_Z in the contact tasks and far below
+    the arm's reach in the others (a mocap body, set per instance at reset)."""
+    for name in KUKA + ("kuka",):
         env = make(name)
         names = [env.mj_model.geom(i).name for i in range(env.mj_model.ngeom)]
-        assert ("table_top" in names) == (name in ("force", "circle_force")) == env.has_table
+        assert "table_top" in names and env.mj_model.nmocap == 1
+    keys = jax.random.split(jax.random.PRNGKey(0), 4)
+    params = jax.vmap(lambda i, k: make("kuka").sample_params(k, i))(jnp.arange(4), keys)
+    _, s = jax.jit(jax.vmap(make("kuka").reset))(keys, params)
+    z = np.asarray(s.data.mocap_pos[:, 0, 2])
+    np.testing.assert_allclose(z, [C.TABLE_AWAY_Z, C.TABLE_Z, C.TABLE_AWAY_Z, C.TABLE_Z])
+    assert [make(t).has_table for t in KUKA] == [False, True, False, True] and make("kuka").has_table is None
 
 
 def test_gravity_torque_equals_mujoco_gravcomp():
@@ -157,6 +165,34 @@ def test_mjx_matches_plain_mujoco_pressing_on_table_and_force_is_mj_contactForce
     _mjx_vs_plain("force", s, actions[250:256], p)
 
 
+def test_reported_force_is_that_of_the_returned_state_at_impact():
+    """Issue 14: the observed force is the contact force of the state the step returns, as plain
+    MuJoCo C gives it for that state (``mj_step``, then ``mj_forward`` on the new state, then
+    ``mj_contactForce`` of the tip contacts rotated to the world). What ``mj_contactForce`` reads
+    straight after ``mj_step`` is the contact of the state *before* the last integration; at the
+    impact the two differ by far more than the tolerance, so the test tells them apart."""
+    env, reset, step, _ = jitted("force")
+    params, out = pressing_rollout()
+    p = jax.tree.map(lambda x: x[0], params)
+    _, s = reset(jax.random.split(jax.random.split(jax.random.PRNGKey(6), 2)[0])[0], p)
+    actions = np.asarray(out["action"][0, 0])
+    first = int(np.argmax(np.asarray(out["force"][0, 0, :, 2]) > 0))
+    assert first > 5, "the scripted controller starts in the air"
+    ref = PlainArm(env)
+    ref.set_state(np.asarray(s.data.qpos, np.float64), np.zeros(7))
+    stale_gap = []
+    for t, a in enumerate(actions[: first + 4]):
+        obs, s, _, _, _ = step(None, s, jnp.asarray(a), p)
+        ref.step(np.asarray(a, np.float64))
+        if t >= first - 1:
+            stale = ref.tip_force_world(refresh=False)  # before refreshing ref.data
+            fresh = ref.tip_force_world()
+            np.testing.assert_allclose(np.asarray(obs[14:]), fresh, atol=0.05, rtol=0.01)
+            np.testing.assert_allclose(np.asarray(s.force), fresh, atol=0.05, rtol=0.01)
+            stale_gap.append(abs(stale[2] - fresh[2]) / max(fresh[2], 1.0))
+    assert max(stale_gap) > 0.05, stale_gap  # the stale reading is not within the tolerance
+
+
 def test_pressing_with_jacobian_transpose_gives_the_commanded_force():
     env, reset, step, _ = jitted("force")
     p = params_of("force")
@@ -189,10 +225,8 @@ def test_pressing_with_jacobian_transpose_gives_the_commanded_force():
 @pytest.mark.parametrize("name", KUKA)
 def test_scripted_full_solution_beats_threshold_and_partials_do_not(name):
     env = make(name)
-    n = 3
-    params = jax.vmap(env.sample_params)(jax.random.split(jax.random.PRNGKey(11), n))
+    params, out = scripted_all_modes(name)
     names = list(modes(name))
-    out = scripted_rollouts(env, params, names, jax.random.PRNGKey(12))
     score = np.asarray(out["reward"].sum(-1)) / env.episode_length
     phys = np.asarray(jax.vmap(jax.vmap(lambda tr, pp: physical_success(name, tr, pp)[0]), in_axes=(0, None))(out, params))
     thr = threshold(name)
@@ -204,7 +238,44 @@ def test_scripted_full_solution_beats_threshold_and_partials_do_not(name):
     assert np.all((score >= 0) & (score <= 1))
 
 
-@pytest.mark.parametrize("name", KUKA + ("pointmass",))
+def _calibration_module():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "calibrate_thresholds.py"
+    spec = importlib.util.spec_from_file_location("calibrate_thresholds", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_calibration_reports_both_margins_and_fails_below_the_rule(capsys, monkeypatch):
+    """experiments/calibrate_thresholds.py on 3 instances: the README table with both margins, exit
+    status 0 iff both margins >= MARGIN (checked against the printed numbers, and with a threshold
+    moved next to the best partial)."""
+    from lepjax.envs import success
+
+    cal = _calibration_module()
+    score = np.array([[0.80, 0.85], [0.70, 0.72]])
+    assert cal.margins(score, 0.76) == pytest.approx((0.72, 0.80, 0.04, 0.04))
+    rows, ok = cal.table_rows("reach", ["full", "tilted"], score, np.ones((2, 2), bool), 0.76)
+    assert ok and rows[-1].endswith("0.040 / 0.040 ok |")
+    rows, ok = cal.table_rows("reach", ["full", "tilted"], score, np.ones((2, 2), bool), 0.79)
+    assert not ok and "MARGIN < 0.02" in rows[-1]
+    # the calibration key is its own: not the instance keys of tests or experiments
+    k_inst, _ = cal.calibration_keys("reach")
+    assert not any(np.array_equal(np.asarray(k_inst), np.asarray(jax.random.PRNGKey(i))) for i in range(1000))
+    assert cal.main(["--instances", "3", "--tasks", "reach"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("| reach |") == len(modes("reach")) + 1 and "PRNGKey(CALIBRATION_SEED" in text
+    names, score, phys, _, _ = cal.calibrate("reach", 3)
+    bp, wf, lo, hi = cal.margins(score, success.THRESHOLDS["reach"])
+    assert lo >= success.MARGIN and hi >= success.MARGIN and phys[0].all() and not phys[1:].any()
+    monkeypatch.setitem(cal.THRESHOLDS, "reach", bp + 0.01)
+    assert cal.main(["--instances", "3", "--tasks", "reach"]) == 1
+
+
+@pytest.mark.parametrize("name", KUKA + ("kuka", "pointmass"))
 def test_batch_of_instances_steps_under_jit_vmap(name):
     env, _, _, batch_step = jitted(name)
     n = 3
@@ -220,7 +291,7 @@ def test_batch_of_instances_steps_under_jit_vmap(name):
     assert any(not np.allclose(leaf[0], leaf[1]) for leaf in jax.tree.leaves(params))
     if name != "pointmass":
         assert env.observation_size == 17 and env.action_size == 7
-        if not env.has_table:
+        if env.has_table is False:
             assert np.all(np.asarray(obs2[:, 14:]) == 0.0)
 
 
@@ -296,6 +367,178 @@ def test_autoreset_kuka_start_state_is_a_new_draw():
     assert not np.allclose(obs_a[:7], obs_b[:7])  # different keys -> different fresh starts
     assert np.abs(np.asarray(obs_a[:7]) - C.HOME_QPOS).max() <= C.START_NOISE + 1e-5
     assert not np.allclose(info_a["terminal_obs"], obs_a)
+
+
+# --- start state, reach goals, the multi-task env ---------------------------------------------------
+def test_home_tip_and_start_noise_bounds():
+    """HOME_TIP is the tip at HOME_QPOS; over the start-noise box the tip moves at most
+    START_TIP_MAX_DISPLACEMENT and stays START_TIP_MIN_CLEARANCE above the table (no contact at reset)."""
+    import itertools
+
+    m = make("force").mj_model
+    d = mujoco.MjData(m)
+
+    def tip(q):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        return d.site_xpos[m.site("ee").id].copy()
+
+    np.testing.assert_allclose(tip(C.HOME_QPOS), C.HOME_TIP, atol=1e-4)
+    corners = [C.HOME_QPOS + C.START_NOISE * np.array(c) for c in itertools.product([-1, 1], repeat=7)]
+    draws = C.HOME_QPOS + np.random.default_rng(0).uniform(-C.START_NOISE, C.START_NOISE, (2000, 7))
+    tips = np.array([tip(q) for q in list(corners) + list(draws)])
+    assert np.linalg.norm(tips - C.HOME_TIP, axis=1).max() <= C.START_TIP_MAX_DISPLACEMENT
+    assert (tips[:, 2] - C.TIP_RADIUS - C.TABLE_Z).min() >= C.START_TIP_MIN_CLEARANCE
+
+
+def test_reach_goals_are_never_drawn_near_the_start_tip():
+    env = make("reach")
+    goals = np.asarray(jax.jit(jax.vmap(lambda k: env.sample_params(k).goal))(jax.random.split(jax.random.PRNGKey(0), 20000)))
+    dist = np.linalg.norm(goals - C.HOME_TIP, axis=1)
+    assert dist.min() >= C.REACH_MIN_START_DIST
+    lo, hi = C.REACH_BOX
+    assert np.all((goals >= lo) & (goals <= hi))
+    assert dist.min() < C.REACH_MIN_START_DIST + 0.01  # the ball's edge is drawn: nothing else cut away
+    assert len(np.unique(goals, axis=0)) == len(goals)  # no fallback in 20 000 draws
+    fb = np.asarray(C.REACH_FALLBACK_GOAL)
+    assert np.linalg.norm(fb - C.HOME_TIP) >= C.REACH_MIN_START_DIST and np.all((fb >= lo) & (fb <= hi))
+    # "stay" cannot score above this bound (ori term 1 at best), below every threshold's margin
+    stay_bound = 1.0 - C.REWARD_WEIGHTS["reach"]["pos"] * np.tanh(
+        (C.REACH_MIN_START_DIST - C.START_TIP_MAX_DISPLACEMENT) / C.POS_SCALE)
+    assert stay_bound < threshold("reach") - 0.02
+
+
+def test_task_ids_lengths_and_mixed_sampling():
+    multi = make("kuka")
+    assert multi.episode_length == 500 and multi.task is None and multi.name == "kuka"
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    ids = jnp.array([3, 0, 2, 1], jnp.int32)
+    mixed = jax.jit(jax.vmap(lambda i, k: multi.sample_params(k, i)))(ids, keys)
+    np.testing.assert_array_equal(mixed.task_id, ids)
+    np.testing.assert_array_equal(episode_length_of(multi, mixed), [500, 300, 500, 300])
+    for j, i in enumerate(np.asarray(ids)):  # the same key gives the same instance in the single env
+        single = make(C.TASKS[i]).sample_params(keys[j])
+        for a, b in zip(jax.tree.leaves(single), jax.tree.leaves(jax.tree.map(lambda x: x[j], mixed))):
+            np.testing.assert_array_equal(a, b)
+        assert int(episode_length_of(make(C.TASKS[i]), single)) == make(C.TASKS[i]).episode_length
+    drawn = jax.vmap(multi.sample_params)(jax.random.split(jax.random.PRNGKey(4), 64)).task_id
+    assert set(np.asarray(drawn).tolist()) == {0, 1, 2, 3}
+    multi.validate_params(mixed)
+    with pytest.raises(ValueError, match=r"task_id must be 0 \(reach\) in this env"):
+        make("reach").validate_params(jax.tree.map(lambda x: x[0], mixed))
+    with pytest.raises(ValueError, match=r"task_id must be in 0..3"):
+        multi.validate_params(mixed.replace(task_id=jnp.array([0, 1, 2, 7], jnp.int32)))
+    with pytest.raises(ValueError, match="task_id must be an integer"):
+        multi.validate_params(mixed.replace(task_id=mixed.task_id.astype(jnp.float32)))
+    with pytest.raises(ValueError, match="table surface"):  # validated per task id
+        multi.validate_params(mixed.replace(center=mixed.center.at[0, 2].set(0.4)))
+    with pytest.raises(ValueError, match="only samples 'reach'"):
+        make("reach").sample_params(keys[0], "force")
+
+
+N_SCRIPTED = 4  # instances per task; the multi-env test runs one lane per task, the same batch size
+
+
+@functools.lru_cache(maxsize=None)
+def scripted_all_modes(name):
+    """Every scripted mode of ``name`` on N_SCRIPTED instances (threshold and multi-env tests)."""
+    env = make(name)
+    params = jax.vmap(env.sample_params)(jax.random.split(jax.random.PRNGKey(11), N_SCRIPTED))
+    return params, scripted_rollouts(env, params, list(modes(name)), jax.random.PRNGKey(12))
+
+
+def test_multi_env_is_the_single_task_envs_program():
+    """The multi env runs the very program of each single-task env (one implementation): every
+    scripted mode of every task, same instances, keys and length, gives bit-identical rollouts."""
+    multi = make("kuka")
+    for name in KUKA:
+        params, ref = scripted_all_modes(name)
+        out = scripted_rollouts(multi, params, list(modes(name)), jax.random.PRNGKey(12), task=name,
+                                length=make(name).episode_length)
+        for k in ("reward", "ee_pos", "force", "tilt", "action", "done"):
+            np.testing.assert_array_equal(out[k], ref[k], err_msg=f"{name} {k}")
+
+
+def test_mixed_task_lanes_in_one_program_match_the_single_task_envs():
+    """Scripted full solutions of all four tasks as lanes of ONE multi-env program (500 steps): the
+    single-task envs' curves and returns, nothing counted after an instance's own truncation.
+
+    Not bit-identical: XLA:CPU vectorises a batch of lanes differently by its size and content (a
+    lane of 1, 2, 3 or 5 differs from a lane of 4 or 8 at the last bit, measured) and the closed loop
+    grows that to ~5e-4 in a step's reward; the normalised returns agree to 1e-4."""
+    from lepjax.envs.scripted import make_scripted_policy, script
+
+    multi = make("kuka")
+    single = {name: scripted_all_modes(name) for name in KUKA}
+    params = jax.tree.map(lambda *x: jnp.stack(x), *[jax.tree.map(lambda y: y[0], single[n][0]) for n in KUKA])
+    key = jax.random.split(jax.random.PRNGKey(12), N_SCRIPTED)[0]  # instance 0's key in scripted_rollouts
+    init, policy = make_scripted_policy(multi)
+
+    def one(k, p):  # every task's "full" script is script() (circle's press=0 only matters on a table)
+        return rollout(multi, lambda ps, o, s, pp, t: policy(ps, o, s, (pp, script()), t), k, p, init)
+
+    out = jax.jit(jax.vmap(one))(jnp.stack([key] * 4), params)
+    assert out["reward"].shape == (4, 500)
+    ok_multi = jax.vmap(lambda tr, p: physical_success(None, tr, p)[0])(out, params)
+    lengths = np.asarray(episode_length_of(multi, params))
+    for i, name in enumerate(KUKA):
+        ref = jax.tree.map(lambda x: x[0, 0], single[name][1])
+        n = make(name).episode_length
+        assert lengths[i] == n
+        np.testing.assert_allclose(out["reward"][i, :n], ref["reward"], atol=2e-3, err_msg=name)
+        np.testing.assert_allclose(out["ee_pos"][i, :n], ref["ee_pos"], atol=2e-4, err_msg=name)
+        np.testing.assert_allclose(out["reward"][i].sum() / lengths[i], ref["reward"].sum() / n, atol=1e-4, err_msg=name)
+        assert bool(out["truncated"][i, n - 1]) and np.all(np.asarray(out["reward"][i, n:]) == 0)
+        assert np.all(np.asarray(out["alive"][i, :n])) and not np.any(np.asarray(out["alive"][i, n:]))
+        ok_single = physical_success(name, ref, jax.tree.map(lambda x: x[0], single[name][0]))[0]
+        assert bool(ok_multi[i]) and bool(ok_single)
+        if name not in C.TABLE_TASKS:
+            assert np.all(np.asarray(out["force"][i]) == 0.0)  # the far table is never touched
+
+
+def test_tasks_without_table_never_touch_it():
+    """The same downward push from the same start: the force instance meets the table, the reach
+    instance (its table moved away) reads exactly zero force all along."""
+    multi = make("kuka")
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    params = jax.vmap(lambda i, k: multi.sample_params(k, i))(jnp.array([1, 0], jnp.int32), keys)
+
+    def run(p):
+        _, s = multi.reset(jax.random.PRNGKey(5), p)
+
+        def body(s, _):
+            jp, _ = A.ee_jacobian(multi.arm, s.data)
+            a = jnp.clip(jp.T @ jnp.array([0.0, 0.0, -30.0]) / jnp.asarray(C.ACTION_TORQUE_SCALE), -1, 1)
+            obs, s, *_ = multi.step(None, s, a, p)
+            return s, (obs[14:], s.ee_pos[2])
+
+        return jax.lax.scan(body, s, None, length=150)[1]
+
+    force, z = jax.jit(jax.vmap(run))(params)
+    assert np.asarray(force[0, :, 2]).max() > 5.0  # pressing on the table
+    assert np.all(np.asarray(force[1]) == 0.0) and float(z[1].min()) < C.SURFACE_Z - 0.05  # through where it would be
+
+
+def test_reset_is_kinematics_only_and_steps_exactly_like_a_full_forward_reset():
+    """The cheap reset (kinematics, force 0) gives the same observation, and the same next steps,
+    as a reset that ran the full forward pass (what it did before issue 14)."""
+    from mujoco import mjx
+
+    env, reset, step, _ = jitted("force")
+    p = params_of("force")
+    obs, s = reset(jax.random.PRNGKey(2), p)
+    full = jax.jit(lambda d: mjx.forward(env.mjx_model, d))(s.data)
+    assert float(full.sensordata[env.arm.sensor_adr]) == 0.0  # no contact at the start
+    s_full = s.replace(data=full)
+    np.testing.assert_array_equal(obs, env.observation(s_full))
+    for f in ("site_xpos", "site_xmat", "xanchor", "xaxis"):
+        np.testing.assert_array_equal(getattr(s.data, f), getattr(full, f))
+    acts = 0.5 * np.random.default_rng(0).uniform(-1, 1, (3, 7)).astype(np.float32)
+    for a in acts:
+        o1, s, r1, _, _ = step(None, s, jnp.asarray(a), p)
+        o2, s_full, r2, _, _ = step(None, s_full, jnp.asarray(a), p)
+        np.testing.assert_array_equal(o1, o2)
+        assert float(r1) == float(r2)
 
 
 # --- point mass --------------------------------------------------------------------------------------

@@ -11,14 +11,18 @@ from mujoco import mjx
 
 
 ROBOT_DIR = Path(os.environ.get("LEPJAX_ROBOT_DIR", Path(__file__).resolve().parents[2] / "robots" / "kuka_lwr"))
-FREE_XML = ROBOT_DIR / "lwr4p.xml"
-TABLE_XML = ROBOT_DIR / "scene_table.xml"
+FREE_XML = ROBOT_DIR / "lwr4p.xml"  # the arm alone (no table): only for comparisons (bench_step_cost)
+TABLE_XML = ROBOT_DIR / "scene_table.xml"  # the arm + the mocap table: the model of every task
 
 
 class ArmModel:
-    """The compiled MuJoCo model (``mj_model``), its MJX copy (``mjx_model``) and index tables."""
+    """The compiled MuJoCo model (``mj_model``), its MJX copy (``mjx_model``) and index tables.
 
-    def __init__(self, table: bool):
+    ``table=True`` (every env): the scene with the table on a mocap body (``table_mocap``: its index
+    in ``Data.mocap_pos``), whose height each environment sets; ``False``: the arm alone.
+    """
+
+    def __init__(self, table: bool = True):
         path = TABLE_XML if table else FREE_XML
         if not path.exists():
             raise FileNotFoundError(f"robot MJCF not found at {path}; set LEPJAX_ROBOT_DIR")
@@ -38,6 +42,8 @@ class ArmModel:
                 a = m.body_parentid[a]
         self.subtree_mass = jnp.asarray(desc * m.body_mass[None, :])  # (7, nbody) kg
         self.sensor_adr = int(m.sensor("tip_table").adr[0]) if table else None
+        self.table_mocap = int(m.body_mocapid[m.body("table").id]) if table else None
+        self.table_geom = m.geom("table_top").id if table else None
 
 
 def gravity_torque(arm: ArmModel, d: mjx.Data) -> jax.Array:
@@ -78,12 +84,16 @@ def ee_jacobian(arm: ArmModel, d: mjx.Data) -> tuple[jax.Array, jax.Array]:
 def contact_force_world(arm: ArmModel, d: mjx.Data) -> jax.Array:
     """Force the table exerts on the tip, world frame (3,) N; pressing down reads +z. Zero without table.
 
-    From the contact sensor (``found force normal tangent``): f = f_n n + f_t1 t + f_t2 (n x t),
-    sign-flipped because MuJoCo reports the force of geom1 (tip) on geom2 (table).
+    From the contact sensor (``found force normal tangent``): f = f_n n + f_t1 t + f_t2 (n x t), the
+    force along the sensor frame. MuJoCo C orients that frame tip -> table (the force of geom1, the
+    tip, on geom2); MJX orients it by geom id, which is the same only while the table's geom id is
+    the lower one (robots/kuka_lwr/scene_table.xml). So the sign comes from the frame itself: the
+    normal force on the tip points out of the table (its plane's z axis). Needs ``mjx.forward``.
     """
     if not arm.table:
         return jnp.zeros(3)
     s = d.sensordata[arm.sensor_adr: arm.sensor_adr + 10]
     found, f, n, t = s[0], s[1:4], s[4:7], s[7:10]
     world = f[0] * n + f[1] * t + f[2] * jnp.cross(n, t)
-    return jnp.where(found > 0, -world, 0.0)
+    out_of_table = d.geom_xmat[arm.table_geom][:, 2]
+    return jnp.where(found > 0, jnp.sign(jnp.dot(n, out_of_table)) * world, 0.0)

@@ -2,7 +2,9 @@
 
 ``PlainArm(env)`` steps ``env.mj_model`` with ctrl = clip(ACTION_TORQUE_SCALE * a) (the model adds
 MuJoCo's gravity compensation through the actuators and clips the sum), five physics steps per
-action, and reads the tip force with ``mj_contactForce`` in the world frame.
+action, and reads the tip force with ``mj_contactForce`` in the world frame, of the state after the
+step (``mj_forward`` on it first: ``mj_step`` leaves the contacts of the state before its integration).
+The table (a mocap body) is at the height of the env's task, or of ``table_z``.
 """
 import mujoco
 import numpy as np
@@ -11,12 +13,19 @@ from lepjax.envs import kuka_constants as C
 
 
 class PlainArm:
-    def __init__(self, env):
+    def __init__(self, env, table_z=None):
         self.model = env.mj_model
         self.data = mujoco.MjData(self.model)
         self._grav_data = mujoco.MjData(self.model)
         self.tip = self.model.geom("tip").id
         self.ee = self.model.site("ee").id
+        if table_z is None:
+            if env.task is None:
+                raise ValueError("PlainArm of the multi-task env: give table_z (tasks.table_height(params))")
+            table_z = C.TABLE_Z if env.task in C.TABLE_TASKS else C.TABLE_AWAY_Z
+        mocap = self.model.body_mocapid[self.model.body("table").id]
+        for d in (self.data, self._grav_data):
+            d.mocap_pos[mocap, 2] = table_z
 
     def set_state(self, qpos, qvel):
         self.data.qpos[:] = qpos
@@ -45,8 +54,13 @@ class PlainArm:
                 raise AssertionError(f"model torque {self.data.qfrc_actuator} != clip(scale a + g(q)) {expected}")
         return self.data.qfrc_actuator.copy()
 
-    def tip_force_world(self):
-        """Sum over tip contacts of the force the other geom exerts on the tip, world frame (3,) N."""
+    def tip_force_world(self, refresh=True):
+        """Sum over tip contacts of the force the other geom exerts on the tip, world frame (3,) N, of
+        the current state (``refresh``: ``mj_forward`` first; it changes nothing the next ``mj_step``
+        uses). ``refresh=False``: what ``mj_contactForce`` reads straight after ``mj_step``, the
+        contacts and forces of the state *before* that step's integration."""
+        if refresh:
+            mujoco.mj_forward(self.model, self.data)
         total = np.zeros(3)
         f6 = np.zeros(6)
         for i in range(self.data.ncon):

@@ -9,7 +9,9 @@ def rollout(env, policy, key, params, policy_state=None, length=None):
     policy(policy_state, obs, env_state, params, t) -> (action, policy_state). Returns a dict of
     per-step arrays with a leading time axis T: ``obs`` (T+1, obs_size: includes the reset obs),
     ``action`` (T, act), ``reward`` (T,), ``done`` (T,), and the env's ``info`` entries (T, ...).
-    Steps after a termination keep stepping but are marked by ``alive`` (T,) = False.
+    The episode ends at the first ``done`` (terminated, or truncated at the instance's own length,
+    which in the multi-task KUKA env can be shorter than ``length``): the env keeps stepping, but
+    later steps are marked by ``alive`` (T,) = False and their ``reward`` is 0.
     """
     length = env.episode_length if length is None else length
     k_reset, k_steps = jax.random.split(key)
@@ -21,7 +23,7 @@ def rollout(env, policy, key, params, policy_state=None, length=None):
         action, ps = policy(ps, obs, s, params, t)
         obs2, s2, r, done, info = env.step(k, s, action, params)
         out = {"action": action, "reward": r * alive, "done": done, "alive": alive, "info": info, "obs": obs2}
-        return (obs2, s2, ps, alive & ~info["terminated"]), out
+        return (obs2, s2, ps, alive & ~done), out
 
     keys = jax.random.split(k_steps, length)
     _, out = jax.lax.scan(body, (obs0, s0, policy_state, jnp.array(True)), (keys, jnp.arange(length)))

@@ -9,10 +9,13 @@ Used to calibrate and freeze success thresholds (``lepjax.envs.success``) and as
 """
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from lepjax import linalg
 from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
+from lepjax.envs import tasks as T
+from lepjax.envs.base import concrete
 from lepjax.pytree import pytree_dataclass
 
 # Controller gains (ours; tuned on these tasks; the paper used no scripted controllers).
@@ -105,32 +108,31 @@ def get_script(task: str, mode: str) -> Script:
 def make_scripted_policy(env):
     """``(init_state, policy)`` for ``lepjax.envs.rollout.rollout``; ``params`` = (TaskParams, Script).
 
-    Policy state: the force-loop integral [N s] and the start tip position (for ``stay``).
+    The task comes from ``TaskParams.task_id`` (any KukaEnv, the multi-task one included). Policy
+    state: the force-loop integral [N s] and the start tip position (for ``stay``).
     """
-    modes(env.task)
     arm = env.arm
     scale = jnp.asarray(C.ACTION_TORQUE_SCALE, jnp.float32)
     # viscous joint friction of the MJCF (N m s/rad), compensated like the KUKA controller's friction model
     damping = jnp.asarray(env.mj_model.dof_damping, jnp.float32)
     home = jnp.asarray(C.HOME_QPOS, jnp.float32)
-    circle = env.task in ("circle", "circle_force")
-    table = env.has_table
 
     def targets(p, sc, start, t):
         """Desired tip position (3,) and velocity (3,) at control step t."""
-        side = jnp.where(p.goal[1] > 0, -1.0, 1.0) if not circle else jnp.where(p.center[1] > 0, -1.0, 1.0)
+        circle = T.is_circle(p)
+        side = jnp.where(jnp.where(circle, p.center[1], p.goal[1]) > 0, -1.0, 1.0)
         off = sc.offset * jnp.array([1.0, side, 1.0])
-        if not circle:
-            goal = jnp.where(sc.stay > 0, start, p.goal + off)
-            return goal, jnp.zeros(3)
+        # reach / force: a fixed point
+        goal = jnp.where(sc.stay > 0, start, p.goal + off)
+        # circle tasks: a point moving along the circle once APPROACH_TIME is over
         time = t.astype(jnp.float32) * C.CONTROL_DT
         c, r = p.center + off, p.radius + sc.radius_add
         speed = p.speed * sc.speed_factor
         t_track = jnp.maximum(time - APPROACH_TIME, 0.0)
-        phi = speed / r * t_track  # start at the +x point of the circle
+        phi = speed / jnp.where(circle, r, 1.0) * t_track  # start at the +x point of the circle
         pos = c + jnp.array([r * jnp.cos(phi), r * jnp.sin(phi), 0.0])
         vel = jnp.where(time > APPROACH_TIME, speed, 0.0) * jnp.array([-jnp.sin(phi), jnp.cos(phi), 0.0])
-        return pos, vel
+        return jnp.where(circle, pos, goal), jnp.where(circle, vel, 0.0)
 
     def policy(pstate, obs, s, params, t):
         p, sc = params
@@ -143,14 +145,13 @@ def make_scripted_policy(env):
         x_d, v_d = targets(p, sc, start, t)
         f = KP_POS * (x_d - x) + KD_POS * (v_d - v)
         f = f * jnp.minimum(1.0, MAX_FORCE_CMD / (jnp.linalg.norm(f) + 1e-9))
-        if table:
-            # approach the surface by PD; within FORCE_ZONE of it, a force PI loop along z.
-            f_star = sc.force_gain * p.force
-            regulate = (sc.press > 0) & (x[2] - C.SURFACE_Z < FORCE_ZONE)
-            err = f_star - s.force[2]
-            integral = jnp.where(regulate, jnp.clip(integral + err * C.CONTROL_DT, -2.0, 2.0), 0.0)
-            fz = -(f_star + KI_FORCE * integral) - KD_FORCE * v[2]
-            f = f.at[2].set(jnp.where(regulate, fz, f[2]))
+        # table tasks: approach the surface by PD; within FORCE_ZONE of it, a force PI loop along z.
+        f_star = sc.force_gain * p.force
+        regulate = T.has_table(p) & (sc.press > 0) & (x[2] - C.SURFACE_Z < FORCE_ZONE)
+        err = f_star - s.force[2]
+        integral = jnp.where(regulate, jnp.clip(integral + err * C.CONTROL_DT, -2.0, 2.0), 0.0)
+        fz = -(f_star + KI_FORCE * integral) - KD_FORCE * v[2]
+        f = f.at[2].set(jnp.where(regulate, fz, f[2]))
         axis = A.tool_axis(arm, d)
         down = jnp.array([jnp.sin(sc.tilt), 0.0, -jnp.cos(sc.tilt)])
         m = KP_ORI * jnp.cross(axis, down) - KD_ORI * (jr @ qd)
@@ -162,18 +163,26 @@ def make_scripted_policy(env):
     return (jnp.zeros(()), jnp.zeros(3)), policy
 
 
-def scripted_rollouts(env, task_params, mode_names, key):
-    """Roll out every mode in ``mode_names`` on every instance of the batch ``task_params`` (leading
-    axis N), as one jitted vmapped program. Returns the rollout dict with leading axes (M, N)."""
+def scripted_rollouts(env, task_params, mode_names, key, task=None, length=None):
+    """Roll out every mode in ``mode_names`` (modes of ``task``, default ``env.task``) on every instance
+    of the batch ``task_params`` (leading axis N), as one jitted vmapped program, for ``length``
+    control steps (default ``env.episode_length``). Returns the rollout dict with leading axes (M, N).
+    On the multi-task env every instance must be of ``task``."""
     from lepjax.envs.rollout import rollout
 
-    scripts = jax.tree.map(lambda *x: jnp.stack(x), *[get_script(env.task, m) for m in mode_names])
+    task = task or env.task
+    if task is None:
+        raise ValueError(f"scripted_rollouts on {env!r}: name the task whose modes to run (task=...)")
+    scripts = jax.tree.map(lambda *x: jnp.stack(x), *[get_script(task, m) for m in mode_names])
+    ids = concrete(task_params.task_id)
+    if ids is not None and not np.all(ids == C.TASK_IDS[task]):
+        raise ValueError(f"scripted_rollouts: the modes are {task!r}'s, but task_params.task_id is {ids}")
     init, policy = make_scripted_policy(env)
     n = jax.tree.leaves(task_params)[0].shape[0]
     keys = jax.random.split(key, n)
 
     def one(sc, k, p):
-        return rollout(env, lambda ps, o, s, pp, t: policy(ps, o, s, (pp, sc), t), k, p, init)
+        return rollout(env, lambda ps, o, s, pp, t: policy(ps, o, s, (pp, sc), t), k, p, init, length)
 
     run = jax.vmap(jax.vmap(one, in_axes=(None, 0, 0)), in_axes=(0, None, None))
     return jax.jit(run)(scripts, keys, task_params)

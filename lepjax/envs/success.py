@@ -1,22 +1,36 @@
 """Success on the KUKA tasks: the frozen return thresholds (paper Sec. IV-C) and physical criteria.
 
-Thresholds are on the *normalised* return, return / episode_length in [0, 1]. They were calibrated by
-``experiments/calibrate_thresholds.py`` with the scripted controllers of ``lepjax.envs.scripted``
-(full solutions and every partial version on random instances) and lie strictly between the best
-partial score and the worst full score; the calibration table is in the README. First frozen on
-2026-12-13; recalibrated the same day (before any algorithm was compared on the KUKA tasks) when the
-arm got joint viscous friction (robots/kuka_lwr/README.md "Joint friction"): the old arm reached 1.5x
-its velocity limits within 0.14 s under a constant action of 0.25, so DDPG's safety stops ended most
-episodes. Do not retune them to a learning result.
+Thresholds are on the *normalised* return, return / the instance's episode length, in [0, 1]. They
+are calibrated by ``experiments/calibrate_thresholds.py`` with the scripted controllers of
+``lepjax.envs.scripted`` (the full solution and every partial version) on CALIBRATION_INSTANCES
+instances per task drawn with CALIBRATION_SEED, a key used nowhere else; each lies between the best
+partial score and the worst full score with at least MARGIN on both sides (the midpoint, rounded down
+to 0.01); the table with both margins is in the README. Do not retune them to a learning result.
+
+History. First frozen on 2026-12-13 (24 instances); recalibrated the same day, before any algorithm
+was compared on the KUKA tasks, when the arm got joint viscous friction (robots/kuka_lwr/README.md
+"Joint friction"). Recalibrated on 2026-12-15 (issue 14, again before any paper-scale comparison):
+on new instances a partial passed (holding still scored 0.752 > 0.73 with a reach goal 4 cm from
+the start tip) and full solutions failed (reach goals and circles beyond the arm's dexterous
+workspace, where the tool cannot point down: 0.569, 0.705; circle 0.675 < 0.70), with margins as thin
+as 0.005. Now reach goals keep REACH_MIN_START_DIST from the start tip, the instance ranges stay in
+the dexterous workspace (kuka_constants.py), the contact force observed is that of the returned
+state, and the thresholds were recalibrated on 200 instances per task with both margins >= 0.02.
 """
 import jax
 import jax.numpy as jnp
 
 from lepjax.envs import kuka_constants as C
-from lepjax.envs.tasks import circle_geometry
+from lepjax.envs.tasks import circle_geometry, episode_length_of, has_table, is_circle
 
 # Normalised-return thresholds (README "Success thresholds" has the scores they sit between).
-THRESHOLDS = {"reach": 0.73, "force": 0.77, "circle": 0.70, "circle_force": 0.76}
+THRESHOLDS = {"reach": 0.79, "force": 0.76, "circle": 0.74, "circle_force": 0.77}
+# The calibration's PRNG seed, used nowhere else (issue 14): instances are drawn from
+# fold_in(PRNGKey(CALIBRATION_SEED), task id) (experiments/calibrate_thresholds.py), so they are new
+# to every scripted check, test and experiment (those use small seeds, 0 ... 100).
+CALIBRATION_SEED = 14_2026_1215
+CALIBRATION_INSTANCES = 200  # per task (spec section 3: at least 200)
+MARGIN = 0.02  # required on both sides: best partial < threshold - MARGIN, worst full > threshold + MARGIN
 
 # Physical success criteria (ours, following spec section 3): over the evaluation window,
 POS_TOL = 0.02  # m, mean EE error to the goal / the circle
@@ -33,28 +47,42 @@ def threshold(task: str) -> float:
     return THRESHOLDS[task]
 
 
-def physical_success(task: str, traj: dict, params) -> tuple[jax.Array, dict]:
+def physical_success(task, traj: dict, params) -> tuple[jax.Array, dict]:
     """Physical criteria of one rollout (``lepjax.envs.rollout.rollout`` output, time axis first).
 
-    Returns (success bool, metrics dict of scalars). vmap over a batch of rollouts and params.
+    ``task``: the instance's task name, or None to take it from ``params.task_id`` (multi-task env).
+    The evaluation window is the last WINDOW fraction of the instance's *own* episode
+    (``tasks.episode_length_of``), so a rollout longer than that (the multi env's 500 steps on a
+    300-step instance) is judged on the same steps as in the single-task env. Returns (success bool,
+    metrics dict of scalars; with ``task=None`` every metric, NaN where the task has none). vmap
+    over a batch of rollouts and params.
     """
-    T = traj["ee_pos"].shape[0]
-    start = T - int(round(WINDOW[task] * T))
-    pos, vel, tilt, force = (traj[k][start:] for k in ("ee_pos", "ee_vel", "tilt", "force"))
-    alive = traj["alive"][start:].all() & ~traj["terminated"].any()
-    m = {"tilt": tilt.mean()}
-    ok = alive & (m["tilt"] < TILT_TOL)
-    if task in ("reach", "force"):
-        err = pos - params.goal
-        m["pos_err"] = jnp.linalg.norm(err[:, :2] if task == "force" else err, axis=-1).mean()
-        ok &= m["pos_err"] < POS_TOL
-    else:
-        dist, tangent = jax.vmap(lambda p: circle_geometry(p, params.center, params.radius))(pos)
-        m["pos_err"] = dist.mean()
-        m["speed_ratio"] = jnp.sum(vel * tangent, -1).mean() / params.speed
-        ok &= (m["pos_err"] < POS_TOL) & (m["speed_ratio"] > SPEED_BAND[0]) & (m["speed_ratio"] < SPEED_BAND[1])
-    if task in C.TABLE_TASKS:
-        m["contact_fraction"] = (force[:, 2] > 1e-3).mean()
-        m["force_fraction"] = (jnp.abs(force[:, 2] - params.force) < FORCE_TOL).mean()
-        ok &= (m["contact_fraction"] >= FORCE_FRACTION) & (m["force_fraction"] >= FORCE_FRACTION)
+    if task is not None and task not in C.TASKS:
+        raise ValueError(f"unknown task {task!r}; expected one of {C.TASKS} or None")
+    n = traj["ee_pos"].shape[0]
+    length = jnp.minimum(episode_length_of(params), n)
+    frac = jnp.asarray([WINDOW[t] for t in C.TASKS])[params.task_id]
+    t = jnp.arange(n)
+    win = (t >= length - jnp.round(frac * length).astype(jnp.int32)) & (t < length)
+    mean = lambda x: jnp.sum(jnp.where(win, x, 0.0)) / jnp.sum(win)  # noqa: E731
+    pos, vel, tilt, force = (traj[k] for k in ("ee_pos", "ee_vel", "tilt", "force"))
+    alive = jnp.all(traj["alive"] | ~win) & ~jnp.any(traj["terminated"] & (t < length))
+    circle, table = is_circle(params), has_table(params)
+    m = {"tilt": mean(tilt)}
+    err = pos - params.goal
+    err = jnp.where(table, err.at[:, 2].set(0.0), err)  # force: the error in the plane of the table
+    dist, tangent = jax.vmap(lambda p: circle_geometry(p, params.center, params.radius))(pos)
+    m["pos_err"] = jnp.where(circle, mean(dist), mean(jnp.linalg.norm(err, axis=-1)))
+    speed = jnp.where(circle, params.speed, 1.0)
+    m["speed_ratio"] = jnp.where(circle, mean(jnp.sum(vel * tangent, -1)) / speed, jnp.nan)
+    m["contact_fraction"] = jnp.where(table, mean((force[:, 2] > 1e-3).astype(jnp.float32)), jnp.nan)
+    m["force_fraction"] = jnp.where(table, mean((jnp.abs(force[:, 2] - params.force) < FORCE_TOL).astype(jnp.float32)),
+                                    jnp.nan)
+    speed_ok = (m["speed_ratio"] > SPEED_BAND[0]) & (m["speed_ratio"] < SPEED_BAND[1])
+    force_ok = (m["contact_fraction"] >= FORCE_FRACTION) & (m["force_fraction"] >= FORCE_FRACTION)
+    ok = alive & (m["tilt"] < TILT_TOL) & (m["pos_err"] < POS_TOL) & (~circle | speed_ok) & (~table | force_ok)
+    if task is not None:
+        keep = ["tilt", "pos_err"] + (["speed_ratio"] if task in C.CIRCLE_TASKS else []) + (
+            ["contact_fraction", "force_fraction"] if task in C.TABLE_TASKS else [])
+        m = {k: m[k] for k in keep}
     return ok, m
