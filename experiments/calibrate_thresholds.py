@@ -1,56 +1,107 @@
 """Calibrate the success thresholds of the four KUKA tasks with scripted controllers (paper Sec. IV-C).
 
-For every task: roll out the full scripted solution and every partial one on N random instances,
-report normalised returns (min / mean / max) and the physical success rate, and check that the
-frozen threshold of ``lepjax.envs.success`` lies strictly between the best partial and worst full
-score. Prints a Markdown table (the README's) and exits non-zero if a threshold does not separate.
+For every task: roll out the full scripted solution and every partial one on N random instances
+drawn with ``lepjax.envs.success.CALIBRATION_SEED`` (a key used nowhere else), report normalised
+returns (min / mean / max) and the physical success rate, and check the frozen threshold of
+``lepjax.envs.success`` against the rule: best partial < threshold - MARGIN and worst full >
+threshold + MARGIN (spec section 3, issue 14). Prints the README's Markdown table with both margins
+(threshold - best partial, worst full - threshold) and exits non-zero when a margin is < MARGIN.
 
-    python experiments/calibrate_thresholds.py --instances 32
+    python experiments/calibrate_thresholds.py --instances 200
+    python experiments/calibrate_thresholds.py --instances 200 --tasks reach --save /tmp/reach.npz
 """
 import argparse
 import sys
 import time
+from pathlib import Path
 
-import lepjax  # noqa: F401
-import jax
-import numpy as np
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
 
-from lepjax.envs import make
-from lepjax.envs.scripted import modes, scripted_rollouts
-from lepjax.envs.success import THRESHOLDS, physical_success
+import lepjax  # noqa: E402,F401
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+from lepjax.envs import kuka_constants as C  # noqa: E402
+from lepjax.envs import make  # noqa: E402
+from lepjax.envs.scripted import modes, scripted_rollouts  # noqa: E402
+from lepjax.envs.success import CALIBRATION_SEED, MARGIN, THRESHOLDS, physical_success  # noqa: E402
 
 
-def calibrate(task, n, seed=0):
+def calibration_keys(task: str, seed: int = CALIBRATION_SEED):
+    """(instance key, rollout key) of ``task``: folded from ``seed`` with the task id, so every task
+    and the two uses get their own stream."""
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), C.TASK_IDS[task])
+    return tuple(jax.random.split(key))
+
+
+def calibrate(task: str, n: int, seed: int = CALIBRATION_SEED):
+    """Scores of every mode on ``n`` instances: (mode names, scores (M, N), physical success (M, N),
+    params, metrics dict of (M, N) arrays). Mode 0 is the full solution."""
     env = make(task)
-    params = jax.vmap(env.sample_params)(jax.random.split(jax.random.PRNGKey(seed), n))
+    k_inst, k_roll = calibration_keys(task, seed)
+    params = jax.vmap(env.sample_params)(jax.random.split(k_inst, n))
     names = list(modes(task))
-    out = scripted_rollouts(env, params, names, jax.random.PRNGKey(seed + 1))
+    out = scripted_rollouts(env, params, names, k_roll)
     score = np.asarray(out["reward"].sum(-1)) / env.episode_length  # (M, N)
-    phys = jax.vmap(jax.vmap(lambda tr, p: physical_success(task, tr, p)[0]), in_axes=(0, None))(out, params)
-    return names, score, np.asarray(phys)
+    ok, met = jax.vmap(jax.vmap(lambda tr, p: physical_success(task, tr, p)), in_axes=(0, None))(out, params)
+    return names, score, np.asarray(ok), params, {k: np.asarray(v) for k, v in met.items()}
+
+
+def suggested_threshold(score: np.ndarray) -> float:
+    """The rule the frozen thresholds follow: midpoint of best partial and worst full, rounded down to 0.01."""
+    return float(np.floor(50.0 * (score[1:].max() + score[0].min()) + 1e-9) / 100.0)
+
+
+def margins(score: np.ndarray, thr: float):
+    """(best partial, worst full, threshold - best partial, worst full - threshold) of scores (M, N)."""
+    best_partial, worst_full = float(score[1:].max()), float(score[0].min())
+    return best_partial, worst_full, thr - best_partial, worst_full - thr
+
+
+def table_rows(task: str, names, score, phys, thr: float, margin: float = MARGIN, seconds=None):
+    """Markdown rows of one task (modes, then the threshold row with both margins) and whether both
+    margins are >= ``margin``."""
+    rows = []
+    for i, name in enumerate(names):
+        rows.append(f"| {task} | {name} | {modes(task)[name][0]} | {score[i].min():.3f} | {score[i].mean():.3f} | "
+                    f"{score[i].max():.3f} | {phys[i].mean():.0%} | |")
+    bp, wf, m_lo, m_hi = margins(score, thr)
+    ok = m_lo >= margin and m_hi >= margin
+    verdict = "ok" if ok else f"MARGIN < {margin}"
+    took = f" ({seconds:.0f} s)" if seconds is not None else ""
+    rows.append(f"| {task} | **threshold {thr:.2f}** | best partial {bp:.3f}, worst full {wf:.3f}; midpoint rule: "
+                f"{suggested_threshold(score):.2f}{took} | | | | | {m_lo:.3f} / {m_hi:.3f} {verdict} |")
+    return rows, ok
+
+
+HEADER = ["| task | mode | what it does | min | mean | max | physical success | margins (thr - best partial / worst full - thr) |",
+          "|---|---|---|---|---|---|---|---|"]
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--instances", type=int, default=32)
-    ap.add_argument("--tasks", nargs="*", default=list(THRESHOLDS))
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--instances", type=int, default=200)
+    ap.add_argument("--tasks", nargs="*", default=list(THRESHOLDS), choices=list(THRESHOLDS))
+    ap.add_argument("--seed", type=int, default=CALIBRATION_SEED, help="default: CALIBRATION_SEED (do not change)")
+    ap.add_argument("--save", help="write every score, success flag, metric and instance to this .npz")
     args = ap.parse_args(argv)
-    ok = True
-    print("| task | mode | what it does | min | mean | max | physical success |")
-    print("|---|---|---|---|---|---|---|")
+    ok, saved = True, {}
+    print("\n".join(HEADER))
     for task in args.tasks:
         t0 = time.time()
-        names, score, phys = calibrate(task, args.instances)
-        for i, name in enumerate(names):
-            desc = modes(task)[name][0]
-            print(f"| {task} | {name} | {desc} | {score[i].min():.3f} | {score[i].mean():.3f} | "
-                  f"{score[i].max():.3f} | {phys[i].mean():.0%} |")
-        worst_full, best_partial = score[0].min(), score[1:].max()
-        sep = best_partial < THRESHOLDS[task] < worst_full
-        ok &= bool(sep)
-        print(f"| {task} | **threshold** | best partial {best_partial:.3f} < {THRESHOLDS[task]:.3f} < worst full "
-              f"{worst_full:.3f}: {'separates' if sep else 'DOES NOT SEPARATE'} | | | | ({time.time() - t0:.0f} s) |",
-              flush=True)
+        names, score, phys, params, met = calibrate(task, args.instances, args.seed)
+        rows, task_ok = table_rows(task, names, score, phys, THRESHOLDS[task], seconds=time.time() - t0)
+        print("\n".join(rows), flush=True)
+        ok &= task_ok
+        saved.update({f"{task}/score": score, f"{task}/phys": phys, f"{task}/modes": np.array(names)})
+        saved.update({f"{task}/params/{f}": np.asarray(getattr(params, f)) for f in ("goal", "center", "radius", "speed", "force")})
+        saved.update({f"{task}/metric/{k}": v for k, v in met.items()})
+    if args.save:
+        np.savez(args.save, **saved)
+    print(f"\n{args.instances} instances per task, key PRNGKey(CALIBRATION_SEED={args.seed}) folded with the task id; "
+          f"rule: both margins >= {MARGIN}: {'met' if ok else 'NOT MET'}")
     return 0 if ok else 1
 
 

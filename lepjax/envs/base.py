@@ -8,6 +8,9 @@ An environment is any object with
       action: (action_size,) in [-1, 1]; reward: float32 scalar; done: bool (terminated or truncated);
       info: dict with at least ``terminated`` and ``truncated`` (bool scalars).
 State and params are pytrees; every function is single-example and traceable (jit / vmap / scan).
+Optional: ``episode_length_of(params) -> int32 array``, where instances truncate at lengths of their
+own (the multi-task KUKA env: ``episode_length`` is then the longest); ``lepjax.envs.episode_length_of``
+falls back to ``episode_length``.
 """
 from typing import Any, Protocol, runtime_checkable
 
