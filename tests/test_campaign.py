@@ -27,7 +27,8 @@ def test_paper_plan_units_and_lanes():
     cfg = configs.preset("paper")
     units = campaign.plan(cfg)
     names = [u.name for u in units]
-    assert names[:2] == ["noise.0", "noise.1"] and {"ppo", "lep1", "lep1_ddpg", "lep2", "lep2_ddpg"} <= set(names)
+    assert names[:5] == ["ppo", "lep1", "lep1_ddpg", "lep2", "lep2_ddpg"]  # the pipeline's chain first
+    assert {"noise.0", "noise.1"} <= set(names)
     lanes = [ln for u in units for ln in u.lanes]
     fig = [ln for ln in lanes if not ln.is_pipeline]
     assert len(fig) == len(set(fig)) == (6 + 6 + 18 + 50) * (5 + 5 + 4 + 1)  # one run per instance and setting
@@ -150,7 +151,7 @@ def test_two_calls_give_the_numbers_of_one(one_call, tmp_path):
     d2 = tmp_path / "two"
     first = campaign.run(d2, TINY3, max_units=2, verbose=False)
     assert len(first["ran"]) == 2 and not first["done"]
-    assert [r["state"] for r in campaign.status(d2, TINY3)] == ["done", "done", "ready", "waiting"]
+    assert [r["state"] for r in campaign.status(d2, TINY3)] == ["done", "done", "ready", "ready"]
     second = campaign.run(d2, TINY3, verbose=False)
     assert second["done"] and len(second["ran"]) == 2
     collect.plot(d2, TINY3)
@@ -164,6 +165,7 @@ def test_two_calls_give_the_numbers_of_one(one_call, tmp_path):
 def test_budget_leaves_units_for_a_later_call(tmp_path):
     out = campaign.run(tmp_path, TINY3, budget_s=1.0, verbose=False)
     assert out["ran"] == [] and set(out["skipped_budget"]) == {"fig3-noise", "fig3-ppo"}
+    assert [u.name for u in campaign.plan(TINY3)] == ["fig3-ppo", "fig3-lep1", "fig3-lep1_ddpg", "fig3-noise"]
 
 
 def test_a_different_config_is_refused_in_the_same_folder(one_call):

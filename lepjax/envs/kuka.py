@@ -51,6 +51,9 @@ class KukaEnv:
         self.name = task or "kuka"
         self.has_table = None if task is None else task in C.TABLE_TASKS  # per instance in the multi env
         self.episode_length = C.MAX_EPISODE_STEPS if task is None else C.EPISODE_STEPS[task]
+        # the fewest steps between two time-limit cuts of one env (the replay sizes its ring of final
+        # observations by it): the shortest task's episode for the multi-task env
+        self.min_episode_length = min(C.EPISODE_STEPS.values()) if task is None else self.episode_length
         self.arm = A.ArmModel(table=True)
         self.mj_model = self.arm.mj_model
         self.mjx_model = self.arm.mjx_model

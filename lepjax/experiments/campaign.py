@@ -8,14 +8,15 @@
 The plan (``plan``). Everything that can start at the same time trains in one program, across
 figures, in the fewest dependent stages:
 
-  noise       DDPG with action noise (Gaussian, OU: the paper's) on every figure's instances
   ppo         PPO on every figure's instances and on the pipeline's task-1 instances
+  noise       DDPG with action noise (Gaussian, OU: the paper's) on every figure's instances
   lep1        the pipeline's PPO policies -> trajectories -> LEP1, one per h             (after ppo)
   lep1_ddpg   DDPG + LEP1 on figs 3-5 and on the pipeline's task-2 / task-3 instances    (after lep1)
   lep2        the pipeline's DDPG + LEP1 policies -> trajectories -> LEP2, one per h     (after lep1_ddpg)
   lep2_ddpg   DDPG + LEP2 on fig 6                                                       (after lep2)
 
-These hold the *base* lanes: seed 0 of the paper's methods, and the pipeline. Other seeds and the
+The units of the pipeline's chain come first in the plan (``run`` takes the ready units in plan
+order), the independent ones after them. These hold the *base* lanes: seed 0 of the paper's methods, and the pipeline. Other seeds and the
 methods beyond the paper go to units of their own (``more_noise``, ``param_noise``, ``more_ppo``,
 ``more_lep``, ``lillicrap_noise``, ``lillicrap_lep``), so ``paper3``'s plan contains ``paper``'s units
 unchanged and a results folder holds both. A pool of lanes bigger than a unit may be (memory:
@@ -154,6 +155,8 @@ def plan(config: K.CampaignConfig) -> list:
     units += _pack(config, p + "lillicrap_lep", "lep", pick(lambda ln: ln.agent == "lillicrap" and ln.method == "lep"),
                    lep_deps)
     units = [u for u in units if u.kind == "lep" or u.lanes]
+    chain = lambda u: u.kind == "lep" or u.program == "ppo" or any(ln.is_pipeline for ln in u.lanes)  # noqa: E731
+    units = [u for u in units if chain(u)] + [u for u in units if not chain(u)]  # the critical path first
     digests = {}
     out = []
     for u in units:
