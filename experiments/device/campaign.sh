@@ -24,7 +24,7 @@ if [ "$MODE" = start ]; then
       && touch /tmp/site/.installed || exit 1
   fi
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-  mkdir -p "$WORK" && cp -rn "$RESULTS"/. "$WORK"/ && touch "$SENT"
+  mkdir -p "$RESULTS" "$WORK" && cp -rn "$RESULTS"/. "$WORK"/ && touch "$SENT"
   ls "$WORK/units" 2>/dev/null >> "$SENT"  # units that came with the results folder go back to nobody
   setsid nohup python3 -m lepjax.cli campaign run "$WORK" --preset "$PRESET" --budget-s "$BUDGET" \
     > "$LOG" 2>&1 < /dev/null &

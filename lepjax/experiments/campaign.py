@@ -155,7 +155,7 @@ def plan(config: K.CampaignConfig) -> list:
     units += _pack(config, p + "lillicrap_lep", "lep", pick(lambda ln: ln.agent == "lillicrap" and ln.method == "lep"),
                    lep_deps)
     units = [u for u in units if u.kind == "lep" or u.lanes]
-    chain = lambda u: u.kind == "lep" or u.program == "ppo" or any(ln.is_pipeline for ln in u.lanes)  # noqa: E731
+    chain = lambda u: u.kind == "lep" or u.deps or u.program == "ppo" or any(ln.is_pipeline for ln in u.lanes)  # noqa: E731
     units = [u for u in units if chain(u)] + [u for u in units if not chain(u)]  # the critical path first
     digests = {}
     out = []
