@@ -288,17 +288,19 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
         return None if budget_s is None else budget_s - (time.time() - t_start)
 
     def prepare_ahead():
-        """Set up and compile, in the background, the next ready train unit that no one holds."""
+        """Set up and compile, in the background, the next train unit that no one holds: a ready one,
+        else an LEP unit whose LEPs are still to come (its shapes are known: ``shapes_only``)."""
         live = claims.active(claims_dir)
-        for u in wanted:
-            if u.kind == "train" and u.name not in prepared and u.name not in live and ready(u):
-                try:
-                    prepared[u.name] = U.prepare_train(config, u, units_root)
-                except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
-                    return
-                if prepared[u.name].init.n_devices == 1:
-                    registry.precompile(prepared[u.name].lower_specs())
+        free = [u for u in wanted if u.kind == "train" and u.name not in prepared and u.name not in live
+                and not records.is_done(units_root, u.name)]
+        for u in [u for u in free if ready(u)] + [u for u in free if not ready(u) and u.program == "lep"]:
+            try:
+                prepared[u.name] = U.prepare_train(config, u, units_root, shapes_only=not ready(u))
+            except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
                 return
+            if prepared[u.name].init.n_devices == 1:
+                registry.precompile(prepared[u.name].lower_specs())
+            return
 
     while True:
         todo = [u for u in wanted if ready(u) and u.name not in failed and u.name not in ran]
@@ -321,7 +323,9 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
             records.clean_unit(units_root, u.name)
             say(f"[campaign] {u.name}: {u.kind}:{u.program}, {len(u.lanes)} lanes (est. {u.est_s / 60:.1f} H100 min)")
             try:
-                tp = prepared.get(u.name) or (U.prepare_train(config, u, units_root) if u.kind == "train" else None)
+                tp = prepared.get(u.name)
+                if u.kind == "train" and (tp is None or u.program == "lep"):  # the real LEPs now (same programs)
+                    tp = U.prepare_train(config, u, units_root)
                 if tp is not None and tp.init.n_devices == 1:
                     registry.precompile(tp.lower_specs())
                 prepare_ahead()

@@ -183,11 +183,18 @@ class TrainProgram:
         return [(u + ("init",), lambda: self.init.lower(*self.args)), (u + ("train chunk",), lower_chunk)]
 
 
-def prepare_train(config: K.CampaignConfig, unit: Unit, units_root) -> TrainProgram:
+def prepare_train(config: K.CampaignConfig, unit: Unit, units_root, *, shapes_only: bool = False) -> TrainProgram:
+    """The unit's ``TrainProgram``. ``shapes_only``: for compiling ahead of its inputs (an LEP unit
+    before its LEP units ran): untrained LEPs of the config's sizes stand in for them; the programs
+    compiled from it serve the real run (the LEP params are arguments, not constants)."""
     lanes = list(unit.lanes)
     env = env_for(unit.tasks)
     lep_config, models = None, {}
-    if unit.program == "lep":
+    if unit.program == "lep" and shapes_only:
+        like = lep.LEPConfig(int(env.observation_size), int(env.action_size), h=1, hidden=config.lep_hidden)
+        models = {(ln.lep, int(ln.value)): lep.LEPModel(lep.init_model(jax.random.key(0), like), like, {})
+                  for ln in lanes}
+    elif unit.program == "lep":
         models = _lep_models(units_root, unit)
         first = next(iter(models.values())).config
         for m in models.values():
