@@ -4,7 +4,7 @@ For every task: roll out the full scripted solution and every partial one on N r
 drawn with ``lepjax.envs.success.CALIBRATION_SEED`` (a key used nowhere else), report normalised
 returns (min / mean / max) and the physical success rate, and check the frozen threshold of
 ``lepjax.envs.success`` against the rule: best partial < threshold - MARGIN and worst full >
-threshold + MARGIN (spec section 3, issue 14). Prints the README's Markdown table with both margins
+threshold + MARGIN (spec section 3, issue 14). Prints docs/tasks.md's Markdown table with both margins
 (threshold - best partial, worst full - threshold) and exits non-zero when a margin is < MARGIN.
 
     python experiments/calibrate_thresholds.py --instances 200

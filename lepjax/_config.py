@@ -1,7 +1,7 @@
 """Process-wide JAX settings lepjax relies on. Imported first by ``lepjax/__init__``.
 
 * ``--xla_cpu_use_fusion_emitters=false``: on XLA:CPU the fusion emitters make vmapped ``mjx.step``
-  100-700x slower and double compile time (SPEC.md section 8, measured again in BENCHMARKS.md).
+  100-700x slower and double compile time (SPEC.md section 8, docs/design-notes.md).
   It only takes effect if set before jax creates its CPU backend, hence this module. jaxlib >= 0.11
   no longer knows the flag (it aborts on it: seen with jax 0.11.2 on the GPU machines), so it is only
   added for older jaxlib.
@@ -13,7 +13,7 @@
   ``auto`` gives one per usable core. A count already in ``XLA_FLAGS`` wins; GPU runs are unaffected
   (the lanes go to the default backend's devices). The default is DEFAULT_HOST_DEVICES: measured on
   the 2-core CPU, a DDPG training chunk sharded over 2 CPU devices took 2.1x as long as on one
-  (BENCHMARKS.md, "Lanes over CPU cores"), so spreading is opt-in until that is understood.
+  (docs/design-notes.md, "Lanes over CPU cores"), so spreading is opt-in until that is understood.
 * mujoco-mjx prints "Failed to import warp: No module named 'warp'" (and the same for mujoco_warp)
   on import when the optional NVIDIA Warp backend is absent; lepjax does not use it, so exactly these
   two lines are dropped (any other output of that import, and any other warp failure, still shows).

@@ -11,7 +11,7 @@ os.environ.setdefault("LEPJAX_CACHE_DIR", str(Path(__file__).resolve().parents[1
 # ParallelBatchMap); lepjax.linalg does (one matrix per LAPACK call under vmap).
 _EIGEN = "--xla_cpu_multi_thread_eigen=false"
 # The suite's time goes on compiling MJX programs for tiny runs. XLA's LLVM backend at optimisation
-# level 0 compiles them in about half the time (lepjax.lep.pipeline.CPU_FAST_COMPILE, measured there:
+# level 0 compiles them in about half the time (lepjax.runtime.programs.CPU_FAST_COMPILE, measured there:
 # 23 s instead of 41 s for the tiny PPO program) and runs them slower, which tiny runs do not feel;
 # results agree with the default level to float rounding. Tests compare runs made under the same
 # flags, never against numbers stored from another build.

@@ -22,10 +22,10 @@ Reported: control steps/s = B * steps / time (median of ``--repeats``), physics 
 On CPU it also measures ``--xla_cpu_use_fusion_emitters`` (reach, B = 64) in two subprocesses with
 fresh compilation caches: the flag explicitly =true against lepjax's default (=false).
 
-    python experiments/bench_env.py                                   # CPU, B = 1 .. 1024
-    python experiments/bench_env.py --full --out bench_gpu.json       # B = 1 .. 65536
-    python experiments/bench_env.py --fusion-only                     # the fusion-emitter check
-    python experiments/bench_env.py --render a.json b.json            # tables of saved results
+    python experiments/bench/bench_env.py                                   # CPU, B = 1 .. 1024
+    python experiments/bench/bench_env.py --full --out bench_gpu.json       # B = 1 .. 65536
+    python experiments/bench/bench_env.py --fusion-only                     # the fusion-emitter check
+    python experiments/bench/bench_env.py --render a.json b.json            # tables of saved results
 The GPU command (compiles in threads, largest batches first, time budgets) is in BENCHMARKS.md.
 """
 import argparse

@@ -12,8 +12,8 @@ ratio. Cases (issue 14; "old" = the code before it, rebuilt here as subclasses):
   table      reach task, ``env.step``: the one model with the table moved out of reach (now) vs the
              arm alone without a table (the old reach model).
 
-    python experiments/bench_step_cost.py                      # every case, B = 64
-    python experiments/bench_step_cost.py --cases refresh --batch 64 --steps 100 --repeats 5
+    python experiments/bench/bench_step_cost.py                      # every case, B = 64
+    python experiments/bench/bench_step_cost.py --cases refresh --batch 64 --steps 100 --repeats 5
 Measured (experiments/results/bench_step_cost_cpu.json, 2-core CPU, B = 64, 2026-12-15): time ratios
 new/old refresh 1.110, autoreset 0.823, net 0.934, table 1.102.
 """
@@ -23,10 +23,6 @@ import statistics
 import sys
 import time
 from pathlib import Path
-
-REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
 
 import lepjax  # noqa: E402,F401  (XLA flags before jax is used)
 import jax  # noqa: E402

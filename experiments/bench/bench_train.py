@@ -32,8 +32,8 @@ Reported per row: env-steps/s total and per lane, compile seconds (per program; 
 hit is flagged), state bytes (the vmapped train state, analytic), device memory in use after init
 and the process' peak so far (``jax.devices()[0].memory_stats()``, GPU only), and the extrapolation.
 
-    python experiments/bench_train.py                       # CPU: L = 1 2 4 8
-    python experiments/bench_train.py --gpu --out $OUT/bench_train_gpu.json   # L = 1 8 32 128 300
+    python experiments/bench/bench_train.py                       # CPU: L = 1 2 4 8
+    python experiments/bench/bench_train.py --gpu --out $OUT/bench_train_gpu.json   # L = 1 8 32 128 300
 """
 import argparse
 import json

@@ -15,7 +15,7 @@ Variants (joined with '+', e.g. ``owngrav+it4``), all relative to the shipped mo
 
 XLA flags (e.g. CUDA-graph command buffers) are process-wide: run the script once per flag set.
 
-    python experiments/probe_physics.py --variants base it4 owngrav+it4 --tasks force:contact --batches 32 4096
+    python experiments/bench/probe_physics.py --variants base it4 owngrav+it4 --tasks force:contact --batches 32 4096
 """
 import argparse
 import json

@@ -13,7 +13,7 @@ Cases (force task: the table, as in the contact tasks): DDPG Gaussian at (L, E, 
 lowered one after the other, compiled in ``--compile-threads`` threads, then run one at a time.
 It also counts the kernels (HLO fusions and custom calls) of each compiled chunk.
 
-    python experiments/device/profile_iteration.py --out $OUT/profile.json
+    python experiments/bench/profile_iteration.py --out $OUT/profile.json
 """
 import argparse
 import concurrent.futures

@@ -5,7 +5,7 @@ are calibrated by ``experiments/calibrate_thresholds.py`` with the scripted cont
 ``lepjax.envs.scripted`` (the full solution and every partial version) on CALIBRATION_INSTANCES
 instances per task drawn with CALIBRATION_SEED, a key used nowhere else; each lies between the best
 partial score and the worst full score with at least MARGIN on both sides (the midpoint, rounded down
-to 0.01); the table with both margins is in the README. Do not retune them to a learning result.
+to 0.01); the table with both margins is in docs/tasks.md. Do not retune them to a learning result.
 
 History. First frozen on 2026-12-13 (24 instances); recalibrated the same day, before any algorithm
 was compared on the KUKA tasks, when the arm got joint viscous friction (robots/kuka_lwr/README.md
@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from lepjax.envs import kuka_constants as C
 from lepjax.envs.tasks import circle_geometry, episode_length_of, has_table, is_circle
 
-# Normalised-return thresholds (README "Success thresholds" has the scores they sit between).
+# Normalised-return thresholds (docs/tasks.md has the scores they sit between).
 THRESHOLDS = {"reach": 0.79, "force": 0.76, "circle": 0.74, "circle_force": 0.77}
 # The calibration's PRNG seed, used nowhere else (issue 14): instances are drawn from
 # fold_in(PRNGKey(CALIBRATION_SEED), task id) (experiments/calibrate_thresholds.py), so they are new

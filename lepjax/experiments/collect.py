@@ -76,6 +76,17 @@ def expected_runs(config: K.CampaignConfig, fig: str) -> int:
     return sum(ln.fig == src for ln in LN.figure_lanes(config))
 
 
+def figure_dir(results, config: K.CampaignConfig, fig: str) -> Path:
+    """Where ``fig`` of ``config`` is drawn: ``<results>/<fig>`` for the first config the folder
+    records (``campaign.json``), ``<results>/<key>/<fig>`` for the others (``paper3`` beside ``paper``)."""
+    from lepjax.experiments import campaign  # noqa: PLC0415
+
+    path = Path(results) / "campaign.json"
+    keys = list(records.read_json(path, "campaign record")["configs"]) if path.exists() else []
+    key = campaign.config_key(config)
+    return Path(results) / fig if not keys or keys[0] == key else Path(results) / key / fig
+
+
 def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = False) -> dict:
     """Figure, table and statistics of every figure of ``config`` (or ``figs``) whose lanes are all
     trained, into ``<results>/<fig>/``; returns {fig: statistics}. ``allow_partial``: also figures
@@ -92,7 +103,7 @@ def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = 
         want = expected_runs(config, fig)
         if not groups or (n < want and not allow_partial):
             continue
-        d = Path(results) / fig
+        d = figure_dir(results, config, fig)
         d.mkdir(parents=True, exist_ok=True)
         meta = {"fig": fig, "preset": config.preset, "task": K.FIG_TASK[fig], "runs": n, "expected_runs": want,
                 "config": config.to_dict()}
@@ -138,4 +149,4 @@ def cost_table(rows) -> str:
     return "\n".join(lines) + f"\n\n{len(rows)} units, {total:.1f} minutes of wall time in all\n"
 
 
-__all__ = ["cost_rows", "cost_table", "figure_groups", "finished_train_units", "lep_summaries", "plot", "expected_runs"]
+__all__ = ["figure_dir", "cost_rows", "cost_table", "figure_groups", "finished_train_units", "lep_summaries", "plot", "expected_runs"]

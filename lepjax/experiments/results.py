@@ -27,6 +27,7 @@ from lepjax.errors import UserError
 from lepjax.io import atomic_write_text, check_writable, load_npz, read_json
 
 NOT_RUN = "not run"  # the "ours" cell of a figure without stored data
+PAPER_SCALE = ("paper", "paper3")  # presets at the paper's scale (the others are small runs)
 
 STATE_ONLY_NEAR_UNIFORM = 0.8  # ours: circular variance 1 = uniform; 0.8 = "near uniform"
 # The factor a speed-up CI must clear: "more than 2x" (Figs. 3, 4); "about 2x" (Fig. 6) read as > 1.5x (ours).
@@ -190,7 +191,7 @@ def lost_results(old_text: str, table: list) -> list:
     no data now, or paper-preset results replaced by a smaller preset."""
     new = {r["fig"]: r["preset"] for r in table if r["ours"] != NOT_RUN}
     return [f for f, preset in held_results(old_text).items()
-            if f not in new or (preset == "paper" and new[f] != "paper")]
+            if f not in new or (preset in PAPER_SCALE and new[f] not in PAPER_SCALE)]
 
 
 def default_path(out_root) -> Path:
@@ -228,7 +229,7 @@ def write_results(out_root, path=None, force: bool = False) -> str:
                   "| fig | LEP | against | speed-up [CI] | P(LEP better final) [CI] | verdict |", "|---|---|---|---|---|---|"]
         lines += [f"| {r['fig']} | {r['lep']} | {r['other']} | {r['speedup']} | {r['poi']} | {r['verdict']} |"
                   for r in extra]
-    small = sorted({r["preset"] for r in table if r["preset"] not in ("paper", "?")})
+    small = sorted({r["preset"] for r in table if r["preset"] not in PAPER_SCALE + ("?",)})
     if small:
         lines += ["", f"**Not paper-scale:** rows of preset(s) {small} come from small runs (few instances, one seed, "
                   "short training); their verdicts say what those runs show, not whether the paper's claim holds. "

@@ -17,7 +17,7 @@ import time
 
 COMPILE_WORKERS = 2
 """Threads compiling ahead (ours): two keep both cores of a laptop-class CPU busy while a third traces
-(BENCHMARKS.md, "Wall time of the quick preset")."""
+(docs/design-notes.md, "Compiling ahead")."""
 CPU_FAST_COMPILE = {"xla_backend_optimization_level": 0}
 """XLA:CPU options for test-size runs (ours). Measured on this repo's 2-core CPU: the tiny PPO
 program compiled in 23 s instead of 41 s; its run got slower (0.58 s against 0.24 s); curves agreed
