@@ -25,7 +25,7 @@ from lepjax.envs.kuka_constants import TASKS  # the KUKA tasks
 
 PRESET_HELP = ("tiny: seconds-sized smoke test (the tests); quick: a small CPU run (2 instances, 1 seed, "
                "short runs: minutes); paper: the paper's protocol (one run per instance: 6 / 6 / 18 / 50, "
-               "Gaussian and OU sigma grids, LEP h grid, PPO; a GPU, about 30 H100 minutes); paper3: paper "
+               "Gaussian and OU sigma grids, LEP h grid, PPO; a GPU: `lepjax campaign plan` estimates its minutes); paper3: paper "
                "+ 3 seeds, pink noise, parameter noise, gSDE and a Lillicrap-preset row (a GPU)")
 PRESETS = ("tiny", "quick", "paper", "paper3")
 # What Ctrl-C means for each command's work (printed in one line).
