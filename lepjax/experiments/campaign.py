@@ -44,6 +44,9 @@ from lepjax.runtime import claims, records
 from lepjax.runtime.programs import CPU_FAST_COMPILE, Registry
 
 FORMAT = "lepjax.experiments.campaign/1"
+AHEAD = 2
+"""Train units set up and compiled in the background while one runs (ours: two keep XLA busy on a
+2-core CPU through a short LEP unit, and cost a GPU host nothing)."""
 
 # ---- the cost model behind ``estimate_s`` (GPU seconds on one H100; BENCHMARKS.md "The campaign")
 GPU_COST = {
@@ -287,20 +290,20 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     def left():
         return None if budget_s is None else budget_s - (time.time() - t_start)
 
-    def prepare_ahead():
-        """Set up and compile, in the background, the next train unit that no one holds: a ready one,
-        else an LEP unit whose LEPs are still to come (its shapes are known: ``shapes_only``)."""
+    def prepare_ahead(n: int = AHEAD):
+        """Set up and compile, in the background, the next ``n`` train units that no one holds: ready
+        ones first, then LEP units whose LEPs are still to come (their shapes are known: ``shapes_only``)."""
         live = claims.active(claims_dir)
         free = [u for u in wanted if u.kind == "train" and u.name not in prepared and u.name not in live
                 and not records.is_done(units_root, u.name)]
-        for u in [u for u in free if ready(u)] + [u for u in free if not ready(u) and u.program == "lep"]:
+        ahead = [u for u in free if ready(u)] + [u for u in free if not ready(u) and u.program == "lep"]
+        for u in ahead[:max(0, n - sum(1 for p in prepared.values() if p is not None))]:
             try:
                 prepared[u.name] = U.prepare_train(config, u, units_root, shapes_only=not ready(u))
             except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
                 return
             if prepared[u.name].init.n_devices == 1:
                 registry.precompile(prepared[u.name].lower_specs())
-            return
 
     while True:
         todo = [u for u in wanted if ready(u) and u.name not in failed and u.name not in ran]

@@ -197,14 +197,14 @@ _TINY = dict(
     lep_eval_every=20, lep_batch=16, lep_val_frac=0.25, lep_val_windows=64, cpu_fast_compile=True)
 PRESETS = {
     "tiny": _TINY,
-    # CPU, under 10 minutes for one figure: 2 instances, DDPG (Gaussian 0.2) with Baselines' 1 env and
-    # 50 gradient steps per 100 (its curve rises above doing nothing within 77 k steps), DDPG + LEP of
-    # a pipeline as short (4 PPO policies: the LEP shows the data flow, not the claim), PPO.
+    # CPU, about 10 minutes for one figure: 2 instances, DDPG (Gaussian 0.2) with Baselines' 1 env and
+    # 50 gradient steps per 100 (its curve rises above doing nothing within 100 k steps), DDPG + LEP of
+    # a pipeline as short (2 PPO policies: the LEP shows the data flow, not the claim), PPO.
     "quick": dict(
-        instances=(2, 2, 2, 2), seeds=1, total_steps=76_800, eval_every=12_800, eval_episodes=2, gaussian=(0.2,),
+        instances=(2, 2, 2, 2), seeds=1, total_steps=102_400, eval_every=12_800, eval_episodes=2, gaussian=(0.2,),
         ou=(), lep_h=(25,), ddpg_num_envs=1, ddpg_train_steps=50, replay_dtype="float32", ppo_num_envs=1,
-        ppo_n_steps=256, ppo_minibatches=4, ppo_epochs=4, pipe_instances=4, pipe_steps=76_800, rollout_episodes=4,
-        min_policies=4, fallback_unsolved=True, lep_hidden=64, lep_steps=2000, lep_eval_every=250,
+        ppo_n_steps=256, ppo_minibatches=4, ppo_epochs=4, pipe_instances=2, pipe_steps=102_400, rollout_episodes=6,
+        min_policies=2, fallback_unsolved=True, lep_hidden=64, lep_steps=2000, lep_eval_every=250,
         lep_val_frac=0.25, lep_val_windows=512, chunk_evals=2),
     "paper": dict(),
     "paper3": dict(seeds=3, pink=SIGMA_GRID, gsde=SIGMA_GRID, param_noise=SIGMA_GRID, lillicrap=True),
