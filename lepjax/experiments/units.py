@@ -194,6 +194,7 @@ def prepare_train(config: K.CampaignConfig, unit: Unit, units_root, *, shapes_on
         like = lep.LEPConfig(int(env.observation_size), int(env.action_size), h=1, hidden=config.lep_hidden)
         models = {(ln.lep, int(ln.value)): lep.LEPModel(lep.init_model(jax.random.key(0), like), like, {})
                   for ln in lanes}
+        lep_config = like
     elif unit.program == "lep":
         models = _lep_models(units_root, unit)
         first = next(iter(models.values())).config
