@@ -9,7 +9,7 @@
 * ``LEPJAX_CACHE_DIR`` (optional): a persistent compilation cache; tests and benchmarks set it, and
   the ``lepjax`` command uses ``DEFAULT_CLI_CACHE`` when it is unset.
 * Host devices: ``LEPJAX_HOST_DEVICES=N`` asks XLA for N CPU devices
-  (``--xla_force_host_platform_device_count``) and ``lepjax.sharding`` spreads the lanes over them;
+  (``--xla_force_host_platform_device_count``) and ``lepjax.runtime.sharding`` spreads the lanes over them;
   ``auto`` gives one per usable core. A count already in ``XLA_FLAGS`` wins; GPU runs are unaffected
   (the lanes go to the default backend's devices). The default is DEFAULT_HOST_DEVICES: measured on
   the 2-core CPU, a DDPG training chunk sharded over 2 CPU devices took 2.1x as long as on one

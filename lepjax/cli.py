@@ -193,7 +193,7 @@ def _fit_lep(args):
 def _bench(args):
     import jax
 
-    from lepjax import sharding
+    from lepjax.runtime import sharding
     from lepjax.experiments import bench
     from lepjax.io import atomic_write_text, check_writable, run_metadata
 

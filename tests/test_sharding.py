@@ -1,4 +1,4 @@
-"""``lepjax.sharding``: lanes sharded over devices give the one-device results.
+"""``lepjax.runtime.sharding``: lanes sharded over devices give the one-device results.
 
 The multi-device test runs in a subprocess with ``--xla_force_host_platform_device_count=2`` (the
 device count is fixed when jax creates its CPU backend, so it cannot change inside this process);
@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from lepjax import sharding
+from lepjax.runtime import sharding
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -151,7 +151,7 @@ SCRIPT = textwrap.dedent('''
     import lepjax  # first: lepjax's XLA flags join the forced device count
     import jax
     import numpy as np
-    from lepjax import sharding
+    from lepjax.runtime import sharding
     from lepjax.agents import ddpg
     from lepjax.envs import PointMassEnv
     from lepjax.exploration import stack_params

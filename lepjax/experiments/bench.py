@@ -26,7 +26,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from lepjax import envs, sharding
+from lepjax import envs
+from lepjax.runtime import sharding
 from lepjax._config import CACHE_EVENTS
 from lepjax.agents import ddpg, ppo
 from lepjax.envs import arm as A

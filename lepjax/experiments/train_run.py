@@ -103,7 +103,7 @@ def train(setup: Setup, out_dir, meta: dict, progress=None) -> dict:
     Returns {"final": per-lane final normalised return, "seconds": training wall time}."""
     import jax
 
-    from lepjax import sharding
+    from lepjax.runtime import sharding
     from lepjax.agents import common
     from lepjax.io import atomic_write_text
     from lepjax.runtime.progress import Progress

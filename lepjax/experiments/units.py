@@ -24,14 +24,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax import envs, exploration, lep, normalize, sharding
+from lepjax import envs, exploration, lep, normalize
 from lepjax.agents import common, ddpg, ppo
 from lepjax.envs import kuka_constants as C
 from lepjax.experiments import configs as K
 from lepjax.experiments import lanes as LN
 from lepjax.io import run_metadata
 from lepjax.pytree import tree_bytes
-from lepjax.runtime import records
+from lepjax.runtime import records, sharding
 from lepjax.runtime.programs import CPU_FAST_COMPILE, Registry
 
 FORMAT = "lepjax.experiments.unit/1"
@@ -231,17 +231,12 @@ def prepare_train(config: K.CampaignConfig, unit: Unit, units_root, *, shapes_on
                         acfg.n_evals // config.chunk_evals)
 
 
-def _device_memory_limit():
-    limits = [m["bytes_limit"] for m in sharding.device_summary()["memory"] if m and "bytes_limit" in m]
-    return min(limits) if limits else None
-
-
 def check_memory(tp: TrainProgram) -> int:
     """The train state's bytes per device; ValueError naming the unit and what to do if it exceeds
     ``MEMORY_FRACTION`` of a device's memory."""
     total = tree_bytes(jax.eval_shape(tp.init.jitted, *tp.args))
     per_device = -(-total // tp.init.n_devices)
-    limit = _device_memory_limit()
+    limit = sharding.device_memory_limit()
     if limit is not None and per_device > MEMORY_FRACTION * limit:
         n = len(tp.unit.lanes)
         fit = int(MEMORY_FRACTION * limit * tp.init.n_devices // (total / n))

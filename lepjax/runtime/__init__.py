@@ -7,4 +7,5 @@ benchmarks; it knows nothing of agents or tasks.
   claims    a unit claimed by one worker at a time across processes and hosts, with expiry
   programs  compiled programs cached by key, compiled ahead in background threads
   progress  what is compiling, how many programs are left, elapsed times, training bars
+  sharding  lanes split over all visible devices (bitwise the one-device results), memory summaries
 """

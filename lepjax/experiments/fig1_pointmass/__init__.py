@@ -55,7 +55,8 @@ Resume rule: if ``fig1_data.npz`` exists and its stored config equals the reques
 not recompute and returns the stored summary with ``resumed=True``; if it exists with a different
 config, ``run`` raises ``ConfigMismatch`` unless ``force=True`` (recompute and overwrite).
 
-Modules: ``config`` (``Fig1Config``, its presets and default constants), ``analytic`` (angles,
+Modules (its config, ``Fig1Config`` with its presets and default constants, is in
+``lepjax.experiments.configs``): ``analytic`` (angles,
 densities, the analytic mixtures, the LEP's floor), ``learned`` (rollouts, queries, LEP training and
 the learned statistics), ``experiment`` (``run``, ``load_data``, ``table``), ``figure`` (``plot``).
 """
@@ -63,7 +64,9 @@ from lepjax.experiments.fig1_pointmass.analytic import (
     analytic_stats, analytic_weights, heading_grid, learned_heading_density, projected_normal_density,
     wrapped_normal_density,
 )
-from lepjax.experiments.fig1_pointmass.config import ACTION_NOISE_STD, PRESETS, Fig1Config, make_config
+from lepjax.experiments.configs import ACTION_NOISE_STD, Fig1Config
+from lepjax.experiments.configs import FIG1_PRESETS as PRESETS
+from lepjax.experiments.configs import fig1_config as make_config
 from lepjax.experiments.fig1_pointmass.experiment import ConfigMismatch, load_data, run, table
 from lepjax.experiments.fig1_pointmass.figure import plot
 from lepjax.experiments.fig1_pointmass.learned import learned_gaussians, learned_stats, make_dataset, make_queries

@@ -15,7 +15,7 @@ from lepjax import lep
 from lepjax.envs.pointmass import POINTMASS_SPEED, PointMassEnv
 from lepjax.experiments.fig1_pointmass import learned
 from lepjax.experiments.fig1_pointmass.analytic import analytic_stats, heading_grid, oracle_stats
-from lepjax.experiments.fig1_pointmass.config import make_config
+from lepjax.experiments.configs import fig1_config as make_config
 from lepjax.experiments.fig1_pointmass.learned import ARRIVE_TOL, QUERY_OVERSAMPLE
 from lepjax.errors import UserError
 from lepjax.io import atomic_write_bytes, atomic_write_text, load_npz, run_metadata

@@ -297,6 +297,12 @@ def device_summary(devices=None) -> dict:
     }
 
 
+def device_memory_limit(devices=None):
+    """The smallest ``bytes_limit`` of the visible devices, or None where the backend reports none (CPU)."""
+    limits = [m["bytes_limit"] for m in device_summary(devices)["memory"] if m and "bytes_limit" in m]
+    return min(limits) if limits else None
+
+
 def peak_memory(devices=None) -> dict:
     """The process' peak memory so far: ``device_peak_bytes`` (the largest ``peak_bytes_in_use`` of the
     visible devices; None where the backend reports none, as on CPU) and ``host_peak_rss_bytes``."""
@@ -306,4 +312,4 @@ def peak_memory(devices=None) -> dict:
 
 
 __all__ = ["AXIS", "LaneParallel", "lane_mesh", "lane_sharding", "lane_count", "check_divisible", "pad_lanes",
-           "unpad", "shard_lanes", "lane_parallel", "device_summary", "peak_memory"]
+           "unpad", "shard_lanes", "lane_parallel", "device_summary", "device_memory_limit", "peak_memory"]
