@@ -76,6 +76,20 @@ def reproduce(fig: str, preset: str = "quick", out="runs", *, pairs=(), budget_s
     from lepjax.experiments import campaign, collect  # noqa: PLC0415
 
     cfg = config(fig, preset, pairs)
+    # the figures' do-nothing reference lines, computed (and cached) beside the training, not after it
+    import threading  # noqa: PLC0415
+
+    from lepjax.experiments.configs import FIG_TASK  # noqa: PLC0415
+    from lepjax.experiments.zero_action import zero_action_return  # noqa: PLC0415
+
+    def references():
+        for task in sorted({FIG_TASK[f] for f in cfg.figures}):
+            try:
+                zero_action_return(task)
+            except Exception:  # noqa: BLE001  (computed again when the figure is drawn, where errors surface)
+                return
+
+    threading.Thread(target=references, name="lepjax-zero-action", daemon=True).start()
     result = campaign.run(out, cfg, budget_s=budget_s, verbose=verbose, progress=progress)
     stats = collect.plot(out, cfg)
     result.update(start_utc=start, wall_s=time.perf_counter() - t0)
