@@ -39,14 +39,12 @@ def _groups(runs):
 
 
 def test_report_figure_names_task_preset_and_runs(tmp_path):
-    (tmp_path / "config.json").write_text(json.dumps({"config": {"preset": "quick"}}))
     groups = _groups(2)
     meths = report.methods(groups)
-    assert report.figure_title("fig3", "reach", report.run_preset(tmp_path), meths) == \
-        "fig3: reach task, quick preset, 2 runs per method"
-    report.report(tmp_path, "fig3", groups, zero_action=0.33)
+    assert report.figure_title("fig3", "reach", "quick", meths) == "fig3: reach task, quick preset, 2 runs per method"
+    report.report(tmp_path, "fig3", groups, preset="quick", task="reach", zero_action=0.33)
     assert (tmp_path / "fig3.png").stat().st_size > 10_000
-    assert report.run_preset(tmp_path / "nowhere") == "?"
+    assert (tmp_path / "fig3_table.md").read_text().startswith("fig3: task reach, preset quick")
 
 
 def test_zero_action_return_is_cached_per_task_and_env_digest(tmp_path, monkeypatch):
