@@ -2,6 +2,8 @@
 
 * ``atomic_writer`` / ``atomic_write_bytes`` / ``atomic_write_text``: a file appears whole or not at
   all, with the mode a plain ``open`` would give (0666 less the umask).
+* ``save_npz``: arrays into an .npz atomically, byte for byte the same for the same arrays (fixed zip
+  timestamps), so regenerated results compare equal as files.
 * ``check_writable(path, flag)``: called by every command before it computes anything.
 * ``read_json`` / ``load_npz``: every stored JSON / NPZ file lepjax reads goes through them; a missing,
   truncated or corrupt file raises ``lepjax.errors.UserError`` naming the file and what to do.
@@ -66,6 +68,24 @@ def atomic_write_bytes(path, data: bytes) -> None:
 
 def atomic_write_text(path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
+
+
+NPZ_DATE_TIME = (1980, 1, 1, 0, 0, 0)
+"""Every member's zip timestamp (the format's earliest): ``np.savez`` stamps the current time, which made
+two runs' identical arrays different files."""
+
+
+def save_npz(path, **arrays) -> None:
+    """``arrays`` into ``path`` as an uncompressed .npz that ``np.load`` reads, atomically and streamed
+    (``atomic_writer``); the bytes depend only on the names, order and contents of the arrays."""
+    import numpy as np
+
+    with atomic_writer(path) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as z:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=NPZ_DATE_TIME)
+            info.external_attr = 0o644 << 16
+            with z.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
 def check_writable(path, flag: str = "--out", kind: str = "dir") -> Path:
@@ -155,14 +175,15 @@ def git_commit() -> str:
         return "unknown"
 
 
-def run_metadata(config: dict) -> dict:
-    """Config plus everything needed to reproduce a run: versions, device, git commit, time."""
+def run_metadata(config: dict, with_time: bool = True) -> dict:
+    """Config plus everything needed to reproduce a run: versions, device, git commit, time (UTC; left
+    out with ``with_time=False`` for data files that should regenerate byte for byte)."""
     import jax
     import mujoco
 
     import lepjax
 
-    return {
+    meta = {
         "config": json.loads(json.dumps(config, default=str)),
         "lepjax": lepjax.__version__,
         "git_commit": git_commit(),
@@ -170,5 +191,7 @@ def run_metadata(config: dict) -> dict:
         "mujoco": mujoco.__version__,
         "device": str(jax.devices()[0].device_kind),
         "python": platform.python_version(),
-        "time_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     }
+    if with_time:
+        meta["time_utc"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    return meta

@@ -118,6 +118,16 @@ def _tables(results):
     return {p.name: p.read_text().split("\n", 1)[1] for p in sorted(Path(results).glob("fig*/fig*_table.md"))}
 
 
+PROVENANCE = {"record.json", "config.json", "campaign.json"}  # wall seconds, time, commit, device: differ
+
+
+def _result_files(results) -> dict:
+    """Every file a campaign writes (units, figures, tables, statistics) but its provenance records."""
+    root = Path(results)
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and p.name not in PROVENANCE and "claims" not in p.relative_to(root).parts}
+
+
 def _curves(results):
     return {p.parent.name: records.load_npz(p)["curve"] for p in sorted(Path(results).glob("units/*/curves.npz"))}
 
@@ -160,6 +170,9 @@ def test_two_calls_give_the_numbers_of_one(one_call, tmp_path):
     for k in c1:
         np.testing.assert_array_equal(c1[k], c2[k])
     assert _tables(d1) == _tables(d2)
+    f1, f2 = _result_files(d1), _result_files(d2)  # the results regenerate byte for byte
+    assert f1.keys() == f2.keys() and any(k.endswith(".png") for k in f1) and any(k.endswith(".npz") for k in f1)
+    assert [k for k in f1 if f1[k] != f2[k]] == []
 
 
 def test_budget_leaves_units_for_a_later_call(tmp_path):

@@ -88,3 +88,22 @@ def test_load_npz_names_a_corrupt_file_and_missing_arrays(tmp_path):
     bad.write_bytes(b"not a zip at all")
     with pytest.raises(UserError, match="bad.npz is truncated or corrupt"):
         lio.load_npz(bad)
+
+
+def test_save_npz_is_the_same_bytes_for_the_same_arrays_and_loads_back(tmp_path, monkeypatch):
+    import time
+
+    arrays = {"curve": np.linspace(0, 1, 7, dtype=np.float32).reshape(7, 1), "n": np.int64(3),
+              "meta": np.asarray(json.dumps({"a": 1})), "flags": np.array([True, False])}
+    lio.save_npz(tmp_path / "a.npz", **arrays)
+    monkeypatch.setattr(time, "time", lambda: 2e9)  # another day: np.savez would stamp it into the zip
+    monkeypatch.setattr(time, "localtime", lambda *a: time.struct_time((2033, 5, 18, 3, 33, 20, 2, 138, 0)))
+    lio.save_npz(tmp_path / "b.npz", **arrays)
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    with np.load(tmp_path / "b.npz") as z:
+        assert list(z) == list(arrays)
+        for k, v in arrays.items():
+            assert z[k].dtype == np.asarray(v).dtype
+            np.testing.assert_array_equal(z[k], v)
+    lio.save_npz(tmp_path / "c.npz", **{**arrays, "n": np.int64(4)})
+    assert (tmp_path / "c.npz").read_bytes() != (tmp_path / "a.npz").read_bytes()

@@ -10,7 +10,7 @@ import numpy as np
 
 from lepjax.agents.loop import eval_grid  # noqa: F401  (re-exported: it lived here)
 from lepjax.envs.wrappers import AutoReset
-from lepjax.io import atomic_writer
+from lepjax.io import save_npz
 # re-exported: the checks lived here (lepjax.experiments.compare still calls common.positive_int)
 from lepjax.validation import (  # noqa: F401
     ENV_ATTRS, check_env, check_range, hidden_sizes, positive_float, positive_int,
@@ -96,8 +96,7 @@ def save_state(path, state) -> None:
     """Write a TrainState (any pytree of arrays) to ``path`` (.npz) atomically; restore with ``load_state``.
     Streamed to the file: the host holds the state once, not also as an in-memory archive (a 300-lane
     DDPG state with 1e6-transition rings is about 48 GiB)."""
-    with atomic_writer(path) as f:
-        np.savez(f, **state_to_arrays(state))
+    save_npz(path, **state_to_arrays(state))
 
 
 def load_state(path, like):

@@ -29,7 +29,7 @@ from lepjax.agents import common, ddpg, ppo
 from lepjax.envs import kuka_constants as C
 from lepjax.experiments import configs as K
 from lepjax.experiments import lanes as LN
-from lepjax.io import run_metadata
+from lepjax.io import run_metadata, save_npz
 from lepjax.pytree import tree_bytes
 from lepjax.runtime import records, sharding
 from lepjax.runtime.programs import CPU_FAST_COMPILE, Registry
@@ -277,7 +277,7 @@ def run_train(config: K.CampaignConfig, tp: TrainProgram, out, registry: Registr
               "solved": curve_n[:, -1] >= thr}
     if tp.agent is ddpg:
         arrays["explore"] = np.asarray(state.explore, np.float64)  # (L, n_evals, 4, act) sums per period
-    records.save_npz(out / "curves.npz", **arrays)
+    save_npz(out / "curves.npz", **arrays)
     keep = [j for j, ln in enumerate(lanes) if ln.is_pipeline]
     if keep:
         params = jax.tree.map(lambda x: x[np.asarray(keep)], tp.agent.params_of(state))

@@ -7,7 +7,7 @@ earlier tasks (only trajectories are needed, not the policies):
   actions (N, T, act) float32   a_t
   lengths (N,) int32            valid steps of each trajectory (steps >= length are padding)
   provenance                    JSON-able dict: {"count": N, "sources": [record, ...]}; one record per
-                                origin (source e.g. "ppo:reach", env, count, seeds, git_commit, time_utc
+                                origin (source e.g. "ppo:reach", env, count, seeds, git_commit, versions
                                 and whatever the caller adds); ``concat`` concatenates the lists.
 
 Training windows are random sub-sequences of length h (not whole episodes): ``random_windows``
@@ -17,7 +17,6 @@ inside ``lax.scan``). ``split`` separates train / held-out *by trajectory*, so n
 trajectory is ever trained on.
 """
 import dataclasses
-import io
 import json
 
 
@@ -26,16 +25,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from lepjax.errors import UserError
-from lepjax.io import atomic_write_bytes, load_npz, run_metadata
+from lepjax.io import load_npz, run_metadata, save_npz
 from lepjax.validation import positive_int
 
 FORMAT = "lepjax.lep.dataset/1"
 
 
 def _origin():
-    """git commit, versions and time of the code that built a dataset (``lepjax.io.run_metadata``)."""
-    meta = run_metadata({})
-    return {k: meta[k] for k in ("git_commit", "lepjax", "jax", "time_utc")}
+    """git commit and versions of the code that built a dataset (``lepjax.io.run_metadata``; no time, so
+    that a regenerated dataset, and the LEP trained on it, are the same bytes)."""
+    meta = run_metadata({}, with_time=False)
+    return {k: meta[k] for k in ("git_commit", "lepjax", "jax")}
 
 
 def _jsonable(d, who):
@@ -112,10 +112,8 @@ class TrajectoryDataset:
     # ------------------------------------------------------------------ io
     def save(self, path) -> None:
         """Write an .npz atomically: the arrays plus the provenance as a JSON string (no pickle)."""
-        buf = io.BytesIO()
-        np.savez(buf, states=self.states, actions=self.actions, lengths=self.lengths,
+        save_npz(path, states=self.states, actions=self.actions, lengths=self.lengths,
                  provenance=np.asarray(json.dumps(self.provenance)), format=np.asarray(FORMAT))
-        atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
     def load(cls, path) -> "TrajectoryDataset":

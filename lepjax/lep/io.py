@@ -4,12 +4,11 @@ An LEP file is an .npz (written atomically, no pickle) holding every param leaf 
 ("norm/mean", "lstm/w_x", "head/w", ...) and one JSON string ``meta``::
 
     {"format": FORMAT, "config": LEPConfig fields, "data": data_summary (e.g. the training
-     dataset's provenance, validation NLL), "run": lepjax.io.run_metadata (versions, git commit, time)}
+     dataset's provenance, validation NLL), "run": lepjax.io.run_metadata (versions, git commit; no time: the file regenerates byte for byte)}
 
 ``load_lep(path, env=None)`` rebuilds the params against the config's shapes and, given an
 environment, refuses a model whose observation or action size does not match it.
 """
-import io
 import json
 from typing import Any, NamedTuple
 
@@ -18,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from lepjax.errors import UserError
-from lepjax.io import atomic_write_bytes, load_npz, run_metadata
+from lepjax.io import load_npz, run_metadata, save_npz
 from lepjax.lep.model import LEPConfig, check_params, init_model
 
 FORMAT = "lepjax.lep.model/1"
@@ -71,11 +70,9 @@ def save_lep(path, params, config: LEPConfig, data_summary: dict = None) -> None
         data = json.loads(json.dumps(data_summary or {}))
     except (TypeError, ValueError) as e:
         raise ValueError(f"save_lep: data_summary must be JSON-serialisable: {e}") from None
-    meta = {"format": FORMAT, "config": config.to_dict(), "data": data, "run": run_metadata(config.to_dict())}
+    meta = {"format": FORMAT, "config": config.to_dict(), "data": data, "run": run_metadata(config.to_dict(), with_time=False)}
     arrays = {f"p:{_key(p)}": np.asarray(x) for p, x in jax.tree_util.tree_flatten_with_path(params)[0]}
-    buf = io.BytesIO()
-    np.savez(buf, meta=np.asarray(json.dumps(meta)), **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    save_npz(path, meta=np.asarray(json.dumps(meta)), **arrays)
 
 
 def load_lep(path, env=None) -> LEPModel:

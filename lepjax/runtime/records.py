@@ -53,14 +53,6 @@ def _jsonable(x):
     return str(x)
 
 
-def save_npz(path, **arrays) -> None:
-    """Arrays into ``path`` (uncompressed .npz), atomically."""
-    from lepjax.io import atomic_writer  # noqa: PLC0415
-
-    with atomic_writer(path) as f:
-        np.savez(f, **arrays)
-
-
 def is_done(root, name: str) -> bool:
     return (Path(root) / name / RECORD).exists()
 
@@ -116,5 +108,5 @@ def clean_unit(root, name: str) -> None:
         shutil.rmtree(p, ignore_errors=True)
 
 
-__all__ = ["clean_unit", "BadFile", "read_json", "load_npz", "write_json", "save_npz", "is_done", "read_record", "unit_dir",
+__all__ = ["clean_unit", "BadFile", "read_json", "load_npz", "write_json", "is_done", "read_record", "unit_dir",
            "clean_stale", "RECORD"]

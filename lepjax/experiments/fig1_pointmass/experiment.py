@@ -2,7 +2,6 @@
 (config.json, fig1_data.npz, fig1_table.md) under the resume rule of the package docstring;
 ``load_data`` / ``table`` read them back.
 """
-import io
 import json
 import math
 import time
@@ -18,7 +17,7 @@ from lepjax.experiments.fig1_pointmass.analytic import analytic_stats, heading_g
 from lepjax.experiments.configs import fig1_config as make_config
 from lepjax.experiments.fig1_pointmass.learned import ARRIVE_TOL, QUERY_OVERSAMPLE
 from lepjax.errors import UserError
-from lepjax.io import atomic_write_bytes, atomic_write_text, load_npz, run_metadata
+from lepjax.io import atomic_write_text, load_npz, run_metadata, save_npz
 
 FORMAT = "lepjax.experiments.fig1_pointmass/1"
 DATA_FILE, CONFIG_FILE, TABLE_FILE = "fig1_data.npz", "config.json", "fig1_table.md"
@@ -117,10 +116,8 @@ def run(run_dir, preset: str = "quick", *, overrides: dict = None, verbose: bool
                              f"{cfg_json}")
     arrays, meta = _compute(cfg, cfg_json, verbose)
     run_dir.mkdir(parents=True, exist_ok=True)
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
     atomic_write_text(run_dir / CONFIG_FILE, json.dumps(meta, indent=1, default=str) + "\n")
-    atomic_write_bytes(run_dir / DATA_FILE, buf.getvalue())
+    save_npz(run_dir / DATA_FILE, **arrays)
     summary = _summary(load_data(run_dir), resumed=False)
     atomic_write_text(run_dir / TABLE_FILE, table(summary))
     if verbose:
