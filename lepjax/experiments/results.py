@@ -57,7 +57,9 @@ def _speed_verdict(sp, factor):
 
 
 def _is_paper(label: str) -> bool:
-    """A method of the paper (DDPG Gaussian / OU, DDPG + LEP, PPO) in the default (Baselines) preset."""
+    """A method of the paper (DDPG Gaussian / OU, DDPG + LEP, PPO) in the default (Baselines) preset;
+    fig 7's labels carry " (pooled)" (over its instances), the Lillicrap row " (lillicrap)"."""
+    label = label.removesuffix(" (pooled)")
     return not label.endswith(")") and label.startswith(("DDPG Gaussian", "DDPG OU", "DDPG + LEP", "PPO"))
 
 

@@ -1,0 +1,35 @@
+"""RESULTS.md's rows: which methods count as the paper's, and the mechanical verdicts."""
+import math
+
+from lepjax.experiments import results
+
+
+def _row(solved, crossing, rmst, iqr=0.1, speedup=None, vs=None):
+    r = {"fraction_solved": solved, "final_iqm": {"estimate": 0.8, "lo": 0.7, "hi": 0.9},
+         "mean_curve_crossing": crossing, "rmst": rmst, "final_iqr": iqr}
+    if speedup:
+        r.update(speedup_rmst=dict(zip(("estimate", "lo", "hi"), speedup)), vs=vs)
+    return r
+
+
+def test_fig3_verdicts_from_the_speedup_ci_convergence_and_ppo():
+    stats = {"DDPG Gaussian sigma=0.2": _row(1.0, 40_000, 50_000),
+             "DDPG + LEP h25": _row(1.0, 15_000, 20_000, speedup=(2.5, 2.2, 2.9), vs="DDPG Gaussian sigma=0.2"),
+             "PPO": _row(0.5, math.inf, 90_000),
+             "DDPG + LEP h25 (lillicrap)": _row(0.0, math.inf, 100_000)}  # not a paper method: not in the row
+    ours, verdict = results._kuka_row("fig3", stats)
+    assert "lillicrap" not in ours and "LEP speed-up (RMST) vs DDPG Gaussian sigma=0.2: 2.50 [2.20, 2.90]" in ours
+    assert verdict == "speed-up > 2x: reproduced; all converge: not reproduced; PPO slower: reproduced"
+    stats["DDPG + LEP h25"]["speedup_rmst"] = {"estimate": 1.5, "lo": 0.9, "hi": 1.9}
+    assert results._kuka_row("fig3", stats)[1].startswith("speed-up > 2x: not reproduced")
+
+
+def test_fig7_pooled_methods_are_the_papers():
+    stats = {"DDPG Gaussian (pooled)": _row(0.2, math.inf, 90_000),
+             "DDPG + LEP h25 (pooled)": _row(0.8, 30_000, 40_000, speedup=(2.0, 1.5, 2.6), vs="DDPG Gaussian (pooled)"),
+             "PPO (pooled)": _row(0.0, math.inf, 102_400)}
+    ours, verdict = results._kuka_row("fig7", stats)
+    assert ours.startswith("DDPG Gaussian (pooled): solved 20%") and "PPO (pooled)" in ours
+    assert verdict == "DDPG mean never reaches the threshold: reproduced"
+    nobody = {k: _row(0.0, math.inf, 102_400) for k in stats}
+    assert results._kuka_row("fig7", nobody)[1] == "inconclusive: no run of any method reached the threshold"
