@@ -10,6 +10,7 @@
 """
 import contextlib
 import datetime
+import functools
 import json
 import os
 import platform
@@ -163,8 +164,11 @@ def load_npz(path, what: str = "file", fix: str = None, keys=None) -> dict:
     return out
 
 
+@functools.lru_cache(maxsize=1)
 def git_commit() -> str:
-    """The repository's HEAD commit (with '-dirty' if the tree has changes), or 'unknown'."""
+    """The repository's HEAD commit (with '-dirty' if the tree has changes), or 'unknown'; read once per
+    process, so that a long run records the code it started with even if the tree moves on meanwhile
+    (``lepjax.cli.main`` reads it first)."""
     root = Path(__file__).resolve().parents[1]
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10).stdout.strip()

@@ -107,3 +107,14 @@ def test_save_npz_is_the_same_bytes_for_the_same_arrays_and_loads_back(tmp_path,
             np.testing.assert_array_equal(z[k], v)
     lio.save_npz(tmp_path / "c.npz", **{**arrays, "n": np.int64(4)})
     assert (tmp_path / "c.npz").read_bytes() != (tmp_path / "a.npz").read_bytes()
+
+
+def test_git_commit_is_read_once_per_process(monkeypatch):
+    import subprocess
+
+    first = lio.git_commit()
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: (_ for _ in ()).throw(OSError("no git now")))
+    assert lio.git_commit() == first  # a long run names the code it started with
+    lio.git_commit.cache_clear()
+    assert lio.git_commit() == "unknown"
+    lio.git_commit.cache_clear()
