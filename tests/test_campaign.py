@@ -134,9 +134,9 @@ def _curves(results):
 
 @pytest.fixture(scope="module")
 def one_call(tmp_path_factory):
-    """The tiny fig-3 campaign run through in one call."""
+    """The tiny fig-3 campaign run through in one call, one unit after the other."""
     d = tmp_path_factory.mktemp("campaign") / "one"
-    out = campaign.run(d, TINY3, verbose=False)
+    out = campaign.run(d, TINY3, verbose=False, parallel=1)
     collect.plot(d, TINY3)
     return d, out
 
@@ -159,10 +159,10 @@ def test_campaign_runs_to_the_end_and_plots(one_call):
 def test_two_calls_give_the_numbers_of_one(one_call, tmp_path):
     d1, _ = one_call
     d2 = tmp_path / "two"
-    first = campaign.run(d2, TINY3, max_units=2, verbose=False)
+    first = campaign.run(d2, TINY3, max_units=2, verbose=False, parallel=1)
     assert len(first["ran"]) == 2 and not first["done"]
     assert [r["state"] for r in campaign.status(d2, TINY3)] == ["done", "done", "ready", "ready"]
-    second = campaign.run(d2, TINY3, verbose=False)
+    second = campaign.run(d2, TINY3, verbose=False, parallel=1)
     assert second["done"] and len(second["ran"]) == 2
     collect.plot(d2, TINY3)
     c1, c2 = _curves(d1), _curves(d2)
@@ -173,6 +173,38 @@ def test_two_calls_give_the_numbers_of_one(one_call, tmp_path):
     f1, f2 = _result_files(d1), _result_files(d2)  # the results regenerate byte for byte
     assert f1.keys() == f2.keys() and any(k.endswith(".png") for k in f1) and any(k.endswith(".npz") for k in f1)
     assert [k for k in f1 if f1[k] != f2[k]] == []
+
+
+def test_units_trained_side_by_side_give_the_files_of_one_by_one(one_call, tmp_path, monkeypatch):
+    import threading
+
+    both_in = threading.Barrier(2, timeout=300)  # ppo and noise (both ready at the start) must run at once
+    real_run = campaign.U.run
+
+    def run_unit(config, unit, *args, **kw):
+        if unit.name in ("fig3-ppo", "fig3-noise"):
+            both_in.wait()
+        return real_run(config, unit, *args, **kw)
+
+    monkeypatch.setattr(campaign.U, "run", run_unit)
+    out = campaign.run(tmp_path, TINY3, verbose=False, parallel=2)
+    assert out["done"] and out["parallel"] == 2 and out["ran"] == [u.name for u in campaign.plan(TINY3)]
+    collect.plot(tmp_path, TINY3)
+    f1, f2 = _result_files(one_call[0]), _result_files(tmp_path)
+    assert f1.keys() == f2.keys() and [k for k in f1 if f1[k] != f2[k]] == []
+
+
+def test_parallel_units_default_and_its_override(monkeypatch):
+    monkeypatch.setenv("LEPJAX_PARALLEL_UNITS", "3")
+    assert campaign.default_parallel_units() == 3
+    monkeypatch.setenv("LEPJAX_PARALLEL_UNITS", "0")
+    with pytest.raises(ValueError, match="LEPJAX_PARALLEL_UNITS='0': give a positive int"):
+        campaign.default_parallel_units()
+    monkeypatch.delenv("LEPJAX_PARALLEL_UNITS")
+    from lepjax._config import usable_cores
+    assert campaign.default_parallel_units() == usable_cores()  # the CPU: one unit per core
+    with pytest.raises(ValueError, match="parallel must be a positive int"):
+        campaign.run("/nonexistent-never-created", TINY3, parallel=0)
 
 
 def test_budget_leaves_units_for_a_later_call(tmp_path):

@@ -30,13 +30,16 @@ folder exists is done; one whose digest differs from the plan's was made with an
 the campaign refuses to mix them.
 """
 import dataclasses
+import threading
 import time
 import traceback
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from pathlib import Path
 
 import jax
 
 from lepjax import replay
+from lepjax import validation as V
 from lepjax.experiments import configs as K
 from lepjax.experiments import lanes as LN
 from lepjax.experiments import units as U
@@ -255,16 +258,60 @@ def status_table(rows) -> str:
     return "\n".join(lines) + f"\n\n{done} of {len(rows)} units done; estimated {total:.0f} H100 minutes in all\n"
 
 
+def default_parallel_units() -> int:
+    """Units trained at the same time by default: one per usable core on a CPU (an XLA:CPU training
+    program keeps about one core busy: BENCHMARKS.md, "The campaign"), one on an accelerator (one
+    program fills it). ``LEPJAX_PARALLEL_UNITS`` (a positive int) overrides."""
+    import os  # noqa: PLC0415
+
+    from lepjax._config import usable_cores  # noqa: PLC0415
+
+    text = os.environ.get("LEPJAX_PARALLEL_UNITS", "").strip()
+    if text:
+        if not text.isdigit() or int(text) < 1:
+            raise ValueError(f"LEPJAX_PARALLEL_UNITS={text!r}: give a positive int (units trained at once)")
+        return int(text)
+    return usable_cores() if jax.default_backend() == "cpu" else 1
+
+
+def _called(fn) -> Future:
+    """``fn()`` called here, its result or exception (not KeyboardInterrupt) as a done Future."""
+    fut = Future()
+    try:
+        fut.set_result(fn())
+    except Exception as e:  # noqa: BLE001  (handed to the caller)
+        fut.set_exception(e)
+    return fut
+
+
+def _in_thread(fn, name: str) -> Future:
+    """``fn()`` in a daemon thread (an interrupted command exits without waiting for it)."""
+    fut = Future()
+
+    def target():
+        try:
+            fut.set_result(fn())
+        except BaseException as e:  # noqa: BLE001  (handed to the caller)
+            fut.set_exception(e)
+
+    threading.Thread(target=target, name=name, daemon=True).start()
+    return fut
+
+
 def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: str = None, only=None,
-        max_units: int = None, progress=None, verbose: bool = True, stop_on_error: bool = True) -> dict:
-    """``progress``: a ``lepjax.runtime.progress.Progress`` (compilations, training bars, unit lines);
-    without it ``verbose`` prints the unit lines only."""
+        max_units: int = None, progress=None, verbose: bool = True, stop_on_error: bool = True,
+        parallel: int = None) -> dict:
     """Run the ready units of ``config`` in plan order, each claimed by this worker (other workers
     sharing ``results`` skip it), until none is ready or the next one's estimate exceeds what is left
-    of ``budget_s`` (None: no budget). ``only``: unit names to restrict to. The next ready train unit
-    is compiled in the background while one runs. Returns {"ran": [...], "skipped_budget": [...],
-    "failed": [...], "done": bool (every unit of the plan is done)}."""
+    of ``budget_s`` (None: no budget). ``only``: unit names to restrict to; ``max_units``: at most that
+    many; ``parallel``: units trained at the same time, each in its own thread (default
+    ``default_parallel_units()``; 1 runs them one by one in this thread). The next ready train units
+    are compiled in the background while units run. ``progress``: a ``lepjax.runtime.progress.Progress``
+    (compilations, training bars, unit lines); without it ``verbose`` prints the unit lines only.
+    Returns {"ran": [...] (in plan order), "skipped_budget": [...], "failed": [...], "done": bool (every
+    unit of the plan is done), "seconds", "parallel"}."""
     t_start = time.time()
+    parallel = default_parallel_units() if parallel is None else V.positive_int("campaign.run", "parallel", parallel)
     worker = worker or claims.worker_id()
     units = plan(config)
     by_name = {u.name: u for u in units}
@@ -274,8 +321,8 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     _note_config(results, config)
     opts = CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None
     registry = Registry(opts, progress=progress)
-    prepared = {}
-    ran, skipped, failed = [], [], []
+    prepared, lock = {}, threading.Lock()
+    ran, skipped, failed, errors = [], [], [], []
     wanted = [u for u in units if only is None or u.name in set(only)]
 
     def say(text):
@@ -290,68 +337,105 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     def left():
         return None if budget_s is None else budget_s - (time.time() - t_start)
 
-    def prepare_ahead(n: int = AHEAD):
+    def prepare_ahead(n: int = max(AHEAD, parallel)):
         """Set up and compile, in the background, the next ``n`` train units that no one holds: ready
         ones first, then LEP units whose LEPs are still to come (their shapes are known: ``shapes_only``)."""
-        live = claims.active(claims_dir)
-        free = [u for u in wanted if u.kind == "train" and u.name not in prepared and u.name not in live
-                and not records.is_done(units_root, u.name)]
-        ahead = [u for u in free if ready(u)] + [u for u in free if not ready(u) and u.program == "lep"]
-        for u in ahead[:max(0, n - sum(1 for p in prepared.values() if p is not None))]:
-            try:
-                prepared[u.name] = U.prepare_train(config, u, units_root, shapes_only=not ready(u))
-            except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
-                return
-            if prepared[u.name].init.n_devices == 1:
-                registry.precompile(prepared[u.name].lower_specs())
+        with lock:
+            live = claims.active(claims_dir)
+            free = [u for u in wanted if u.kind == "train" and u.name not in prepared and u.name not in live
+                    and not records.is_done(units_root, u.name)]
+            ahead = [u for u in free if ready(u)] + [u for u in free if not ready(u) and u.program == "lep"]
+            for u in ahead[:max(0, n - sum(1 for p in prepared.values() if p is not None))]:
+                try:
+                    prepared[u.name] = U.prepare_train(config, u, units_root, shapes_only=not ready(u))
+                except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
+                    return
+                if prepared[u.name].init.n_devices == 1:
+                    registry.precompile(prepared[u.name].lower_specs())
 
-    while True:
-        todo = [u for u in wanted if ready(u) and u.name not in failed and u.name not in ran]
-        if not todo or (max_units is not None and len(ran) >= max_units):
-            break
-        u = todo[0]
-        if left() is not None and u.est_s > left():
-            skipped += [x.name for x in todo if x.est_s > left()]
-            fits = [x for x in todo if x.est_s <= left()]
-            if not fits:
-                break
-            u = fits[0]
-        held = claims.claim(claims_dir, u.name, worker)
-        if held is None:  # another worker runs it
-            wanted = [x for x in wanted if x.name != u.name]
-            continue
+    def run_unit(u, held):
+        """One claimed unit from start to finish; returns its record (raises what it raised)."""
         with held:
             if records.is_done(units_root, u.name):  # finished while we looked
-                continue
+                return None
             records.clean_unit(units_root, u.name)
             say(f"[campaign] {u.name}: {u.kind}:{u.program}, {len(u.lanes)} lanes (est. {u.est_s / 60:.1f} H100 min)")
             try:
-                tp = prepared.get(u.name)
+                with lock:
+                    tp = prepared.get(u.name)
                 if u.kind == "train" and (tp is None or u.program == "lep"):  # the real LEPs now (same programs)
                     tp = U.prepare_train(config, u, units_root)
                 if tp is not None and tp.init.n_devices == 1:
                     registry.precompile(tp.lower_specs())
                 prepare_ahead()
-                rec = U.run(config, u, units_root, sources=[by_name[d] for d in u.deps if by_name[d].kind == "train"],
-                            registry=registry, progress=progress, prepared=tp, verbose=False, worker=worker)
-                (failed_dir / f"{u.name}.json").unlink(missing_ok=True)
-                ran.append(u.name)
-                say(f"[campaign] {u.name}: done in {rec['wall_s']:.0f} s")
-            except KeyboardInterrupt:
-                raise
-            except Exception as e:  # noqa: BLE001  (recorded; the next call retries it)
-                failed.append(u.name)
-                records.write_json(failed_dir / f"{u.name}.json", {
-                    "unit": u.name, "worker": worker, "time": time.time(), "error": f"{type(e).__name__}: {e}",
-                    "traceback": traceback.format_exc()})
-                say(f"[campaign] {u.name}: FAILED ({type(e).__name__}: {e})")
-                if stop_on_error:
-                    raise
+                return U.run(config, u, units_root, sources=[by_name[d] for d in u.deps if by_name[d].kind == "train"],
+                             registry=registry, progress=progress, prepared=tp, verbose=False, worker=worker)
             finally:
-                prepared.pop(u.name, None)
+                with lock:
+                    prepared.pop(u.name, None)
+
+    def finish(u, fut):
+        try:
+            rec = fut.result()
+        except KeyboardInterrupt:
+            raise
+        except Exception as e:  # noqa: BLE001  (recorded; the next call retries it)
+            failed.append(u.name)
+            records.write_json(failed_dir / f"{u.name}.json", {
+                "unit": u.name, "worker": worker, "time": time.time(), "error": f"{type(e).__name__}: {e}",
+                "traceback": "".join(traceback.format_exception(e))})
+            say(f"[campaign] {u.name}: FAILED ({type(e).__name__}: {e})")
+            errors.append(e)
+            return
+        if rec is not None:
+            (failed_dir / f"{u.name}.json").unlink(missing_ok=True)
+            ran.append(u.name)
+            say(f"[campaign] {u.name}: done in {rec['wall_s']:.0f} s")
+
+    inflight = {}  # unit name -> (unit, claim, Future)
+    try:
+        while not (errors and stop_on_error):
+            started = False
+            todo = [u for u in wanted if ready(u) and u.name not in failed and u.name not in ran
+                    and u.name not in inflight]
+            while todo and len(inflight) < parallel and (max_units is None or len(ran) + len(inflight) < max_units):
+                fits = [x for x in todo if left() is None or x.est_s <= left()]
+                skipped += [x.name for x in todo if x not in fits]
+                if not fits:
+                    break
+                u = fits[0]
+                todo.remove(u)
+                held = claims.claim(claims_dir, u.name, worker)
+                if held is None:  # another worker runs it
+                    wanted = [x for x in wanted if x.name != u.name]
+                    continue
+                started = True
+                if parallel == 1:  # here, one by one
+                    finish(u, _called(lambda u=u, held=held: run_unit(u, held)))
+                    break
+                inflight[u.name] = (u, held, _in_thread(lambda u=u, held=held: run_unit(u, held), f"lepjax-unit-{u.name}"))
+            if not inflight:
+                if started:  # one by one: look for the next ready unit
+                    continue
+                break
+            wait([f for _, _, f in inflight.values()], return_when=FIRST_COMPLETED)
+            for name in [n for n, (_, _, f) in inflight.items() if f.done()]:
+                u, _, fut = inflight.pop(name)
+                finish(u, fut)
+        for u, _, fut in inflight.values():  # after a failure: let the others finish
+            wait([fut])
+            finish(u, fut)
+        inflight = {}
+    except KeyboardInterrupt:
+        for _, held, _ in inflight.values():  # their threads die with the process; free their units now
+            held.release()
+        raise
+    if errors and stop_on_error:
+        raise errors[0]
+    order = {u.name: i for i, u in enumerate(units)}
     all_done = all(records.is_done(units_root, u.name) for u in units)
-    return {"ran": ran, "skipped_budget": sorted(set(skipped)), "failed": failed, "done": all_done,
-            "seconds": time.time() - t_start}
+    return {"ran": sorted(ran, key=order.get), "skipped_budget": sorted(set(skipped)), "failed": failed,
+            "done": all_done, "seconds": time.time() - t_start, "parallel": parallel}
 
 
 def resolve_config(results, preset: str = None, pairs=()) -> K.CampaignConfig:
@@ -370,4 +454,4 @@ def resolve_config(results, preset: str = None, pairs=()) -> K.CampaignConfig:
 
 
 
-__all__ = ["resolve_config", "recorded_configs", "config_key", "plan", "status", "status_table", "run", "check_folder", "estimate_s", "max_lanes", "GPU_COST"]
+__all__ = ["resolve_config", "recorded_configs", "config_key", "plan", "status", "status_table", "run", "check_folder", "estimate_s", "max_lanes", "GPU_COST", "default_parallel_units"]

@@ -454,7 +454,7 @@ def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registr
     t0 = time.perf_counter()
     record = {"format": FORMAT, "name": unit.name, "kind": unit.kind, "program": unit.program, "digest": unit.digest,
               "deps": list(unit.deps), "lanes": [ln.to_json() for ln in unit.lanes], "spec": spec(config, unit),
-              "devices": sharding.device_summary()["device_count"], "worker": worker}
+              "devices": sharding.device_summary()["device_count"], "worker": worker, "start_unix_s": time.time()}
     with records.unit_dir(units_root, unit.name, record) as tmp:
         if unit.kind == "train":
             tp = prepared if prepared is not None else prepare_train(config, unit, units_root)
@@ -462,6 +462,7 @@ def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registr
         else:
             record["counts"] = run_lep(config, unit, list(sources), units_root, tmp, verbose)
         record["wall_s"] = time.perf_counter() - t0
+        record["end_unix_s"] = time.time()
         record.update(run_metadata({"preset": config.preset}))
     return record
 
