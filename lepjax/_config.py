@@ -11,9 +11,11 @@
 * Host devices: ``LEPJAX_HOST_DEVICES=N`` asks XLA for N CPU devices
   (``--xla_force_host_platform_device_count``) and ``lepjax.runtime.sharding`` spreads the lanes over them;
   ``auto`` gives one per usable core. A count already in ``XLA_FLAGS`` wins; GPU runs are unaffected
-  (the lanes go to the default backend's devices). The default is DEFAULT_HOST_DEVICES: measured on
-  the 2-core CPU, a DDPG training chunk sharded over 2 CPU devices took 2.1x as long as on one
-  (docs/design-notes.md, "Lanes over CPU cores"), so spreading is opt-in until that is understood.
+  (the lanes go to the default backend's devices). The default is DEFAULT_HOST_DEVICES: the host's
+  cores are used by default through units trained side by side instead
+  (``lepjax.experiments.campaign.default_parallel_units``), which keeps every result bit for bit and
+  the compilation ahead; sharded lanes change the numbers (another vectorisation) and, on a busy CPU,
+  stall in lockstep (docs/design-notes.md, "Lanes over CPU cores").
 * mujoco-mjx prints "Failed to import warp: No module named 'warp'" (and the same for mujoco_warp)
   on import when the optional NVIDIA Warp backend is absent; lepjax does not use it, so exactly these
   two lines are dropped (any other output of that import, and any other warp failure, still shows).
@@ -42,7 +44,7 @@ if _jaxlib_version() < (0, 11) and _CPU_FLAG.split("=")[0] not in os.environ.get
 _HOST_FLAG = "--xla_force_host_platform_device_count"
 
 
-DEFAULT_HOST_DEVICES = "1"  # see the module docstring: 2 CPU devices were slower than 1 on 2 cores
+DEFAULT_HOST_DEVICES = "1"  # see the module docstring: the cores go to units side by side instead
 
 
 def usable_cores() -> int:
