@@ -362,6 +362,12 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f"\n{prog}: interrupted; {ON_INTERRUPT.get(args.cmd, 'nothing was written: run it again')}",
               file=sys.stderr)
+        import threading
+
+        if any(t.name.startswith("lepjax-unit-") and t.is_alive() for t in threading.enumerate()):
+            sys.stdout.flush()  # units side by side: their threads sit in XLA, which aborts at interpreter exit
+            sys.stderr.flush()
+            os._exit(130)
         return 130
     except DAMAGED_FILE_ERRORS as e:  # a read that does not go through lepjax.io.read_json / load_npz yet
         print(f"{prog}: error: {damaged_file_message(e)}", file=sys.stderr)

@@ -308,6 +308,8 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     ``default_parallel_units()``; 1 runs them one by one in this thread). The next ready train units
     are compiled in the background while units run. ``progress``: a ``lepjax.runtime.progress.Progress``
     (compilations, training bars, unit lines); without it ``verbose`` prints the unit lines only.
+    On KeyboardInterrupt the units running in threads stop at their next chunk, leaving nothing, and
+    their claims are freed at once (the ``lepjax`` command then exits without waiting for them).
     Returns {"ran": [...] (in plan order), "skipped_budget": [...], "failed": [...], "done": bool (every
     unit of the plan is done), "seconds", "parallel"}."""
     t_start = time.time()
@@ -321,7 +323,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     _note_config(results, config)
     opts = CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None
     registry = Registry(opts, progress=progress)
-    prepared, lock = {}, threading.Lock()
+    prepared, lock, stop = {}, threading.Lock(), threading.Event()
     ran, skipped, failed, errors = [], [], [], []
     wanted = [u for u in units if only is None or u.name in set(only)]
 
@@ -369,7 +371,8 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                     registry.precompile(tp.lower_specs())
                 prepare_ahead()
                 return U.run(config, u, units_root, sources=[by_name[d] for d in u.deps if by_name[d].kind == "train"],
-                             registry=registry, progress=progress, prepared=tp, verbose=False, worker=worker)
+                             registry=registry, progress=progress, prepared=tp, verbose=False, worker=worker,
+                             stop=stop)
             finally:
                 with lock:
                     prepared.pop(u.name, None)
@@ -426,8 +429,9 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
             wait([fut])
             finish(u, fut)
         inflight = {}
-    except KeyboardInterrupt:
-        for _, held, _ in inflight.values():  # their threads die with the process; free their units now
+    except KeyboardInterrupt:  # units in threads stop at their next chunk (U.Cancelled); free them now
+        stop.set()
+        for _, held, _ in inflight.values():
             held.release()
         raise
     if errors and stop_on_error:

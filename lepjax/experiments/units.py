@@ -247,9 +247,15 @@ def check_memory(tp: TrainProgram) -> int:
     return per_device
 
 
-def run_train(config: K.CampaignConfig, tp: TrainProgram, out, registry: Registry, progress=None) -> dict:
+class Cancelled(BaseException):
+    """A unit stopped between two chunks because its campaign was interrupted (``run``'s ``stop``)."""
+
+
+def run_train(config: K.CampaignConfig, tp: TrainProgram, out, registry: Registry, progress=None,
+              stop=None) -> dict:
     """Train every lane of ``tp`` to the end; write curves.npz (and params.npz) into ``out``; return
-    the record's counts and timings."""
+    the record's counts and timings. ``stop``: a ``threading.Event``; once set, ``Cancelled`` is raised
+    at the next chunk."""
     unit, lanes = tp.unit, list(tp.unit.lanes)
     state_bytes = check_memory(tp)
     t0 = time.perf_counter()
@@ -265,6 +271,8 @@ def run_train(config: K.CampaignConfig, tp: TrainProgram, out, registry: Registr
     chunks = range(tp.n_chunks) if progress is None else progress.training(f"{unit.name} ({len(lanes)} lanes)",
                                                                            tp.n_chunks)
     for _ in chunks:
+        if stop is not None and stop.is_set():
+            raise Cancelled(unit.name)
         state, _ = (chunk_p(state) if tp.init.n_devices == 1 else chunk_p(state, tp.n_cycles))
         jax.block_until_ready(state)
     train_s = time.perf_counter() - t1
@@ -446,9 +454,10 @@ def run_lep(config: K.CampaignConfig, unit: Unit, sources: list, units_root, out
 # --------------------------------------------------------------------------- one unit, start to finish
 
 def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registry: Registry = None, progress=None,
-        prepared: TrainProgram = None, verbose: bool = False, worker: str = "") -> dict:
+        prepared: TrainProgram = None, verbose: bool = False, worker: str = "", stop=None) -> dict:
     """Run ``unit`` and write it into ``units_root/<name>/`` atomically; returns its record.
-    ``sources``: for a lep unit, the train ``Unit`` objects it reads policies from."""
+    ``sources``: for a lep unit, the train ``Unit`` objects it reads policies from; ``stop``: see
+    ``run_train`` (a cancelled unit leaves nothing behind)."""
     if registry is None:
         registry = Registry(CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None)
     t0 = time.perf_counter()
@@ -458,7 +467,7 @@ def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registr
     with records.unit_dir(units_root, unit.name, record) as tmp:
         if unit.kind == "train":
             tp = prepared if prepared is not None else prepare_train(config, unit, units_root)
-            record["counts"] = run_train(config, tp, tmp, registry, progress)
+            record["counts"] = run_train(config, tp, tmp, registry, progress, stop)
         else:
             record["counts"] = run_lep(config, unit, list(sources), units_root, tmp, verbose)
         record["wall_s"] = time.perf_counter() - t0
@@ -467,5 +476,5 @@ def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registr
     return record
 
 
-__all__ = ["Unit", "TrainProgram", "spec", "digest", "prepare_train", "run_train", "run_lep", "run", "load_policies",
+__all__ = ["Cancelled", "Unit", "TrainProgram", "spec", "digest", "prepare_train", "run_train", "run_lep", "run", "load_policies",
            "check_memory", "agent_config", "env_for", "params_template"]
