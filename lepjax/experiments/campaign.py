@@ -274,6 +274,11 @@ def default_parallel_units() -> int:
     return usable_cores() if jax.default_backend() == "cpu" else 1
 
 
+SIGNAL_POLL_S = 0.5
+"""How often a waiting main thread wakes (ours): Ctrl-C's SIGINT may reach another thread (a compiling
+or training one), and the main thread raises KeyboardInterrupt only once it runs Python again."""
+
+
 def _called(fn) -> Future:
     """``fn()`` called here, its result or exception (not KeyboardInterrupt) as a done Future."""
     fut = Future()
@@ -421,12 +426,13 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                 if started:  # one by one: look for the next ready unit
                     continue
                 break
-            wait([f for _, _, f in inflight.values()], return_when=FIRST_COMPLETED)
+            wait([f for _, _, f in inflight.values()], timeout=SIGNAL_POLL_S, return_when=FIRST_COMPLETED)
             for name in [n for n, (_, _, f) in inflight.items() if f.done()]:
                 u, _, fut = inflight.pop(name)
                 finish(u, fut)
         for u, _, fut in inflight.values():  # after a failure: let the others finish
-            wait([fut])
+            while not wait([fut], timeout=SIGNAL_POLL_S).done:
+                pass
             finish(u, fut)
         inflight = {}
     except KeyboardInterrupt:  # units in threads stop at their next chunk (U.Cancelled); free them now

@@ -48,6 +48,8 @@ class Registry:
         with self._lock:
             value = self._programs.get(key)
         if isinstance(value, concurrent.futures.Future):
+            while not value.done():  # wakes up for Ctrl-C: SIGINT may reach a compiling thread instead
+                concurrent.futures.wait([value], timeout=0.5)
             try:
                 value = value.result()
             except BaseException:  # noqa: BLE001  (compiled again below, where the error surfaces)

@@ -54,7 +54,6 @@ def _summary(data: dict, resumed: bool) -> dict:
     for name in ("oracle", "true"):
         for stat in ("var", "ent"):
             out[f"{name}_{stat}"] = float(data[f"{name}_{stat}_mean"])
-    out["seconds"] = float(data["seconds"])
     return out
 
 
@@ -159,7 +158,7 @@ def _compute(cfg, cfg_json: str, verbose: bool):
     ex = obs[:n_ex].astype(np.float64)
     ex[np.arange(ex.shape[1])[None, :] > lengths[:n_ex, None]] = np.nan
     arrays = {
-        "format": np.asarray(FORMAT), "config_json": np.asarray(cfg_json), "seconds": np.asarray(seconds),
+        "format": np.asarray(FORMAT), "config_json": np.asarray(cfg_json),
         "history_lengths": ks, "grid": grid,
         "query_hist": hist, "query_goals": q_goals, "query_starts": q_starts,
         "example_paths": ex, "policy_starts": starts, "policy_goals": goals,
@@ -191,6 +190,7 @@ def _compute(cfg, cfg_json: str, verbose: bool):
             raise FloatingPointError(f"fig1: non-finite values in {k}")
 
     meta = run_metadata(cfg.to_dict())
+    meta["seconds"] = seconds  # here, not in the data file, whose bytes depend on the config only
     meta["seeds"] = {"seed": cfg.seed,
                      "derived_keys": f"jax.random.fold_in(key(seed), i) for i, name in enumerate({list(KEY_NAMES)})"}
     meta["constants"] = {"ARRIVE_TOL": ARRIVE_TOL, "QUERY_OVERSAMPLE": QUERY_OVERSAMPLE, "VAL_FRAC": VAL_FRAC,
