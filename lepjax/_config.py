@@ -12,7 +12,7 @@
   (``--xla_force_host_platform_device_count``) and ``lepjax.runtime.sharding`` spreads the lanes over them;
   ``auto`` gives one per usable core. A count already in ``XLA_FLAGS`` wins; GPU runs are unaffected
   (the lanes go to the default backend's devices). The default is DEFAULT_HOST_DEVICES: the host's
-  cores are used by default through units trained side by side instead
+  cores can be used through units trained side by side instead
   (``lepjax.experiments.campaign.default_parallel_units``), which keeps every result bit for bit and
   the compilation ahead; sharded lanes change the numbers (another vectorisation) and, on a busy CPU,
   stall in lockstep (docs/design-notes.md, "Lanes over CPU cores").

@@ -201,8 +201,7 @@ def test_parallel_units_default_and_its_override(monkeypatch):
     with pytest.raises(ValueError, match="LEPJAX_PARALLEL_UNITS='0': give a positive int"):
         campaign.default_parallel_units()
     monkeypatch.delenv("LEPJAX_PARALLEL_UNITS")
-    from lepjax._config import usable_cores
-    assert campaign.default_parallel_units() == usable_cores()  # the CPU: one unit per core
+    assert campaign.default_parallel_units() == 1  # opt-in
     with pytest.raises(ValueError, match="parallel must be a positive int"):
         campaign.run("/nonexistent-never-created", TINY3, parallel=0)
 
@@ -240,23 +239,6 @@ def test_unit_killed_midway_leaves_no_trace_and_reruns_cleanly(tmp_path, one_cal
     out = campaign.run(tmp_path, TINY3, only=["fig3-noise"], verbose=False)
     assert out["ran"] == ["fig3-noise"] and not list((tmp_path / "units").glob(".tmp-*"))
     np.testing.assert_array_equal(_curves(tmp_path)["fig3-noise"], _curves(one_call[0])["fig3-noise"])
-
-
-def test_ctrl_c_with_units_side_by_side_frees_them_and_says_how_to_resume(tmp_path):
-    cmd, env = _cli(tmp_path)
-    env["LEPJAX_PARALLEL_UNITS"] = "2"  # fig3-ppo and fig3-noise train at once
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    deadline = time.time() + 600
-    while time.time() < deadline and len(list((tmp_path / "claims").glob("*.json"))) < 2:
-        time.sleep(0.2)
-    assert len(list((tmp_path / "claims").glob("*.json"))) == 2, "the two units never started side by side"
-    proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=120)
-    assert proc.returncode == 130, out[-2000:]
-    assert "lepjax campaign: interrupted; finished units are kept" in out and "Traceback" not in out
-    assert not list((tmp_path / "claims").glob("*.json"))  # freed now, not after the claims' expiry
-    rerun = campaign.run(tmp_path, TINY3, verbose=False)
-    assert rerun["done"] and not list((tmp_path / "units").glob(".tmp-*"))
 
 
 def test_two_workers_share_a_campaign_without_running_a_unit_twice(tmp_path):

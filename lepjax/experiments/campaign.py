@@ -259,19 +259,17 @@ def status_table(rows) -> str:
 
 
 def default_parallel_units() -> int:
-    """Units trained at the same time by default: one per usable core on a CPU (an XLA:CPU training
-    program keeps about one core busy: BENCHMARKS.md, "The campaign"), one on an accelerator (one
-    program fills it). ``LEPJAX_PARALLEL_UNITS`` (a positive int) overrides."""
+    """Units trained at the same time by default: 1; ``LEPJAX_PARALLEL_UNITS`` (a positive int) sets
+    more (on a CPU one per core helps: an XLA:CPU training program keeps about one core busy,
+    BENCHMARKS.md "The main command")."""
     import os  # noqa: PLC0415
-
-    from lepjax._config import usable_cores  # noqa: PLC0415
 
     text = os.environ.get("LEPJAX_PARALLEL_UNITS", "").strip()
     if text:
         if not text.isdigit() or int(text) < 1:
             raise ValueError(f"LEPJAX_PARALLEL_UNITS={text!r}: give a positive int (units trained at once)")
         return int(text)
-    return usable_cores() if jax.default_backend() == "cpu" else 1
+    return 1  # opt-in for now: Ctrl-C with units in threads did not always stop the command (issue 15)
 
 
 SIGNAL_POLL_S = 0.5
