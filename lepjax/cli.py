@@ -364,9 +364,10 @@ def main(argv=None):
               file=sys.stderr)
         import threading
 
-        if any(t.name.startswith("lepjax-unit-") and t.is_alive() for t in threading.enumerate()):
-            sys.stdout.flush()  # units side by side: their threads sit in XLA, which aborts at interpreter exit
-            sys.stderr.flush()
+        busy = ("lepjax-unit-", "lepjax-compile")  # units side by side, compilations ahead: they sit in XLA,
+        if any(t.name.startswith(busy) and t.is_alive() for t in threading.enumerate()):  # which would
+            sys.stdout.flush()  # hold the exit (Python joins compiling threads) or abort at it; every
+            sys.stderr.flush()  # write is atomic, so nothing is lost by leaving now
             os._exit(130)
         return 130
     except DAMAGED_FILE_ERRORS as e:  # a read that does not go through lepjax.io.read_json / load_npz yet

@@ -201,7 +201,11 @@ def test_parallel_units_default_and_its_override(monkeypatch):
     with pytest.raises(ValueError, match="LEPJAX_PARALLEL_UNITS='0': give a positive int"):
         campaign.default_parallel_units()
     monkeypatch.delenv("LEPJAX_PARALLEL_UNITS")
-    assert campaign.default_parallel_units() == 1  # opt-in
+    from lepjax._config import usable_cores
+
+    assert campaign.default_parallel_units() == usable_cores()  # the CPU: one unit per core
+    monkeypatch.setattr(campaign.jax, "default_backend", lambda: "gpu")
+    assert campaign.default_parallel_units() == 1  # a GPU: one unit's lanes fill it
     with pytest.raises(ValueError, match="parallel must be a positive int"):
         campaign.run("/nonexistent-never-created", TINY3, parallel=0)
 
@@ -241,6 +245,27 @@ def test_unit_killed_midway_leaves_no_trace_and_reruns_cleanly(tmp_path, one_cal
     np.testing.assert_array_equal(_curves(tmp_path)["fig3-noise"], _curves(one_call[0])["fig3-noise"])
 
 
+def test_ctrl_c_with_units_side_by_side_frees_them_and_says_how_to_resume(tmp_path):
+    """SIGINT while two units train in threads and the next ones compile ahead: the command exits
+    at once with its one line, no claim is left, and a rerun finishes the campaign cleanly."""
+    cmd, env = _cli(tmp_path)
+    env["LEPJAX_PARALLEL_UNITS"] = "2"  # fig3-ppo and fig3-noise train at once
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 900
+    while time.time() < deadline and len(list((tmp_path / "claims").glob("*.json"))) < 2:
+        time.sleep(0.2)
+    assert len(list((tmp_path / "claims").glob("*.json"))) == 2, "the two units never started side by side"
+    t0 = time.time()
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130, out[-2000:]
+    assert time.time() - t0 < 30, f"exit took {time.time() - t0:.0f} s after SIGINT"
+    assert "lepjax campaign: interrupted; finished units are kept" in out and "Traceback" not in out
+    assert not list((tmp_path / "claims").glob("*.json"))  # freed now, not after the claims' expiry
+    rerun = campaign.run(tmp_path, TINY3, verbose=False)
+    assert rerun["done"] and not list((tmp_path / "units").glob(".tmp-*"))
+
+
 def test_two_workers_share_a_campaign_without_running_a_unit_twice(tmp_path):
     procs = []
     for w in ("w1", "w2"):
@@ -268,3 +293,19 @@ def test_a_lane_trains_the_same_in_a_merged_program_as_alone(one_call, tmp_path)
     np.testing.assert_allclose(merged["curve_normalised"][0], alone["curve_normalised"][0], rtol=0, atol=1e-5)
     np.testing.assert_allclose(merged["explore"][0], alone["explore"][0], rtol=1e-4, atol=1e-4)
     assert not np.allclose(merged["curve_normalised"][1], merged["curve_normalised"][0])  # the OU lane differs
+
+
+def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
+    """Every committed paper unit's wall time (experiments/results/paper, a GPU) within 15 % of the
+    plan's estimate, so the budget a device call gives a worker starts only units that fit."""
+    cfg = configs.preset("paper")
+    root = REPO / "experiments" / "results" / "paper" / "units"
+    by_name = {u.name: u for u in campaign.plan(cfg)}
+    done = [d.name for d in sorted(root.iterdir()) if (d / "record.json").exists()] if root.exists() else []
+    if not done:
+        pytest.skip("no paper unit has run yet")
+    for name in done:
+        rec = records.read_record(root, name)
+        assert rec["digest"] == by_name[name].digest, f"{name}: made with another config"
+        assert "H100" in rec["device"] or "H200" in rec["device"], rec["device"]
+        assert abs(by_name[name].est_s - rec["wall_s"]) <= 0.15 * rec["wall_s"], (name, by_name[name].est_s, rec["wall_s"])

@@ -15,11 +15,12 @@ DEVICE = REPO / "experiments" / "device"
 TINY3 = configs.preset("tiny", figures=("fig3",))
 
 
-def _call(mode, results, out, gpu_dir, call_s, budget="900"):
+def _call(mode, results, out, gpu_dir, call_s, budget="900", **env_extra):
     """One 'device call' of campaign.sh: its own $OUT, the worker's folder GPU_DIR kept across calls."""
     out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, OUT=str(out), GPU_DIR=str(gpu_dir), SET="figures=fig3", CALL_S=str(call_s),
-               PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+               GPU_CACHE=str(gpu_dir / "no-carried-cache"),
+               PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}", **env_extra)
     args = ["bash", str(DEVICE / "campaign.sh"), mode, str(results), "tiny", budget]
     proc = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=1200)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -35,13 +36,33 @@ def test_start_collect_unpack_complete_the_campaign_here(tmp_path):
     archives = sorted(p.name for p in tmp_path.glob("out*/*.tar.gz"))
     units = [u.name for u in campaign.plan(TINY3)]
     assert archives == sorted(f"{u}.tar.gz" for u in units)  # each unit sent once, in one call or the other
+    assert len(list(tmp_path.glob("out*/campaign.json"))) == 1  # the configs it ran, sent once
     assert campaign.status(results, TINY3)[0]["state"] != "done"  # nothing lands here before the unpack
     for out in ("out1", "out2"):
         log = subprocess.run(["bash", str(DEVICE / "unpack_units.sh"), str(tmp_path / out), str(results)],
                              capture_output=True, text=True, check=True).stdout
         assert log.count("unpacked") == len(list((tmp_path / out).glob("*.tar.gz")))
     assert [r["state"] for r in campaign.status(results, TINY3)] == ["done"] * len(units)
+    assert campaign.recorded_configs(results) == [TINY3]  # campaign.json came with the units
     assert not list((results / "units").glob(".tmp-*"))
     again = subprocess.run(["bash", str(DEVICE / "unpack_units.sh"), str(tmp_path / "out2"), str(results)],
                            capture_output=True, text=True, check=True).stdout
     assert "unpacked" not in again and "already here, kept" in again  # a finished unit is never replaced
+    # the compilation cache travels to the next machine: packed by `cache`, restored by `start`
+    made = tmp_path / "cache_a"
+    (made / "sub").mkdir(parents=True)
+    (made / "jit_x-cache").write_bytes(os.urandom(20 << 20))  # 20 MiB: two parts of at most 15 MiB
+    (made / "sub" / "y").write_text("y")
+    _call("cache", results, tmp_path / "out3", gpu, call_s=0, LEPJAX_CACHE_DIR=str(made))
+    parts = sorted((tmp_path / "out3").glob("gpu_cache.tgz.part*"))
+    assert len(parts) == 2 and all(p.stat().st_size <= 15 << 20 for p in parts)
+    carried = tmp_path / "carried"
+    carried.mkdir()
+    for p in parts:
+        (carried / p.name).write_bytes(p.read_bytes())
+    fresh = tmp_path / "cache_b"
+    log = _call("start", results, tmp_path / "out4", tmp_path / "gpu2", call_s=120, LEPJAX_CACHE_DIR=str(fresh),
+                GPU_CACHE=str(carried))  # every unit is done: the worker has nothing to run
+    assert "compilation cache restored: 2 programs" in log and "worker finished" in log, log[-2000:]
+    assert (fresh / "jit_x-cache").read_bytes() == (made / "jit_x-cache").read_bytes()
+    assert (fresh / "sub" / "y").read_text() == "y"

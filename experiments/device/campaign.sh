@@ -5,6 +5,7 @@
 #
 #   run(carry=[".whl"], timeout_s=590): bash experiments/device/campaign.sh start experiments/results/paper paper 1500
 #   run(timeout_s=590):                 bash experiments/device/campaign.sh collect experiments/results/paper
+#   run(timeout_s=60):                  bash experiments/device/campaign.sh cache experiments/results/paper
 #
 # start: installs the carried mujoco / mujoco-mjx wheels, copies the committed results folder to runs/gpu/
 # (ignored, so a later call's copy of the working tree leaves the worker's files alone), and starts
@@ -13,11 +14,16 @@
 # finished units until CALL_S seconds have passed or the worker has exited, then print its log's tail
 # and the campaign status.
 #
+# The device machine's compilation cache does not outlive it, and a paper unit's DDPG program takes ~6 min
+# to compile cold there (BENCHMARKS.md "The campaign"): `cache`, the last call on a warm machine, packs the
+# cache as $OUT/gpu_cache.tgz.partNN (15 MiB each), to be kept here in .gpu_cache/ (ignored) and carried
+# with the next session's start (carry=[".whl", ".gpu_cache"]; 64 MiB in all), which restores it.
+#
 # Environment: CALL_S (seconds a call polls, default 560), GPU_DIR (the worker's folder, default
-# runs/gpu), SET (CampaignConfig overrides for --set, e.g. "figures=fig3"), LEPJAX_CACHE_DIR (default
+# runs/gpu), GPU_CACHE (the carried cache parts, default .gpu_cache), SET (CampaignConfig overrides for --set, e.g. "figures=fig3"), LEPJAX_CACHE_DIR (default
 # .jax_cache). tests/test_device_scripts.py runs start / collect / unpack on the CPU with the tiny preset.
-MODE=${1:?start or collect}; RESULTS=${2:?results folder}; PRESET=${3:-paper}; BUDGET=${4:-1500}
-CALL_S=${CALL_S:-560}; GPU_DIR=${GPU_DIR:-runs/gpu}; OUT=${OUT:?the folder whose files come back}
+MODE=${1:?start, collect or cache}; RESULTS=${2:?results folder}; PRESET=${3:-paper}; BUDGET=${4:-1500}
+CALL_S=${CALL_S:-560}; GPU_DIR=${GPU_DIR:-runs/gpu}; GPU_CACHE=${GPU_CACHE:-.gpu_cache}; OUT=${OUT:?the folder whose files come back}
 T0=$(date +%s)
 WORK=$GPU_DIR/$(basename "$RESULTS"); LOG=$GPU_DIR/worker.log; SENT=$GPU_DIR/sent.txt; PID=$GPU_DIR/worker.pid
 SET_ARGS=(); [ -n "$SET" ] && SET_ARGS=(--set $SET)
@@ -29,6 +35,10 @@ if [ "$MODE" = start ]; then
       || exit 1
   fi
   command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
+  if ls "$GPU_CACHE"/gpu_cache.tgz.part* > /dev/null 2>&1; then  # programs compiled on an earlier machine
+    mkdir -p "$LEPJAX_CACHE_DIR" && cat "$GPU_CACHE"/gpu_cache.tgz.part* | tar -xz -C "$LEPJAX_CACHE_DIR" \
+      && echo "compilation cache restored: $(ls "$LEPJAX_CACHE_DIR" | wc -l) programs"
+  fi
   mkdir -p "$RESULTS" "$WORK" && cp -rn "$RESULTS"/. "$WORK"/ && touch "$SENT"
   ls "$WORK/units" 2>/dev/null >> "$SENT"  # units that came with the results folder go back to nobody
   setsid nohup python3 -m lepjax.cli campaign run "$WORK" --preset "$PRESET" "${SET_ARGS[@]}" --budget-s "$BUDGET" \
@@ -36,8 +46,17 @@ if [ "$MODE" = start ]; then
   echo $! > "$PID"
   echo "worker started: pid $(cat "$PID"), budget $BUDGET s"
 fi
+if [ "$MODE" = cache ]; then
+  [ -d "$LEPJAX_CACHE_DIR" ] || { echo "no compilation cache at $LEPJAX_CACHE_DIR"; exit 1; }
+  tar -cz -C "$LEPJAX_CACHE_DIR" . | split -b 15M -d - "$OUT/gpu_cache.tgz.part"
+  echo "compilation cache: $(ls "$LEPJAX_CACHE_DIR" | wc -l) programs, $(du -ch "$OUT"/gpu_cache.tgz.part* | tail -1 | cut -f1)"
+  exit 0
+fi
 pack() {  # every finished unit not sent yet -> $OUT/<unit>.tar.gz (8 files at most per call)
   local n=$(ls "$OUT" 2>/dev/null | wc -l)
+  if [ -e "$WORK/campaign.json" ] && ! grep -qx campaign.json "$SENT" && [ "$n" -lt 8 ]; then
+    cp "$WORK/campaign.json" "$OUT/" && echo campaign.json >> "$SENT" && n=$((n + 1))  # the configs it ran
+  fi
   for d in "$WORK"/units/*/; do
     u=$(basename "$d")
     [ -e "$d/record.json" ] || continue

@@ -3,6 +3,11 @@
 #   bash experiments/device/unpack_units.sh /work/.device/<files_at> experiments/results/paper
 SRC=${1:?folder with <unit>.tar.gz}; RESULTS=${2:?results folder}
 mkdir -p "$RESULTS/units"
+if [ -e "$SRC/campaign.json" ]; then  # the configs the worker ran: needed by `campaign status`, `bench runs`
+  if [ -e "$RESULTS/campaign.json" ]; then echo "campaign.json: already here, kept"
+  else cp "$SRC/campaign.json" "$RESULTS/campaign.json.tmp" && mv "$RESULTS/campaign.json.tmp" "$RESULTS/campaign.json" \
+    && echo "campaign.json: copied"; fi
+fi
 for f in "$SRC"/*.tar.gz; do
   [ -e "$f" ] || continue
   u=$(basename "$f" .tar.gz)

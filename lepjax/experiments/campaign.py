@@ -44,22 +44,25 @@ from lepjax.experiments import configs as K
 from lepjax.experiments import lanes as LN
 from lepjax.experiments import units as U
 from lepjax.runtime import claims, records
-from lepjax.runtime.programs import CPU_FAST_COMPILE, Registry
+from lepjax.runtime.programs import COMPILE_WORKERS, CPU_FAST_COMPILE, Registry
 
 FORMAT = "lepjax.experiments.campaign/1"
 AHEAD = 2
 """Train units set up and compiled in the background while one runs (ours: two keep XLA busy on a
 2-core CPU through a short LEP unit, and cost a GPU host nothing)."""
 
-# ---- the cost model behind ``estimate_s`` (GPU seconds on one H100; BENCHMARKS.md "The campaign")
+# ---- the cost model behind ``estimate_s`` (GPU seconds on one H100 / H200; BENCHMARKS.md "The campaign")
 GPU_COST = {
     "env_floor_s": 1.7e-3,  # one control step of a small batch (H200 probe, shipped physics, B = 32)
     "env_rate": 3.6e6,  # control steps/s of a large batch (H100, force:contact, B = 16 384)
-    "grad_s": 1.5e-3,  # one DDPG gradient step of a few hundred lanes (H100: 3.4 ms per env + grad step at B = 2 400)
-    "ppo_grad_s": 1.0e-3,  # one PPO minibatch step (ours, not measured)
+    "grad_s": 1.83e-3,  # one DDPG gradient step (H200, paper noise.0: 18.25 s per chunk of 3 200 env + 6 400 grad steps, 400 lanes)
+    "ppo_grad_s": 1.0e-3,  # one PPO minibatch step (fits H200 paper ppo: 284 s trained against 286 s modelled)
     "lstm_factor": 1.15,  # DDPG + LEP against DDPG per env step (CPU: 12-13 %, bench_train)
-    "lep_step_s_per_h": 6e-5,  # LEP training: seconds per gradient step and window step (ours, not measured)
-    "compile_s": 90.0,  # lowering + compiling a unit's programs (H100: 93 s for DDPG's three)
+    "lep_data_s": 55.0,  # selecting and rolling out a source unit's policies (H200 paper lep1: 54 s)
+    "lep_compile_s": 25.0,  # per LEP trained (H200 paper lep1: 38 / 30 / 46 / 84 s for h = 10 / 25 / 50 / 100)
+    "lep_step_s_per_h": 2.9e-5,  # LEP training: seconds per gradient step and window step (the same fit)
+    "compile_s": 90.0,  # a DDPG unit's programs (H200: 85 s from the persistent cache; cold 6 min, compiled ahead)
+    "ppo_compile_s": 36.0,  # a PPO unit's programs (H200 paper ppo: 36 s)
 }
 
 
@@ -76,7 +79,7 @@ def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, 
     g = GPU_COST
     if kind == "lep":
         hs = config.lep_hs()
-        return g["compile_s"] * len(hs) / 2 + sum(config.lep_steps * h * g["lep_step_s_per_h"] for h in hs)
+        return g["lep_data_s"] + sum(g["lep_compile_s"] + config.lep_steps * h * g["lep_step_s_per_h"] for h in hs)
     E = config.ppo_num_envs if program == "ppo" else config.ddpg_num_envs
     t_env = lambda b: max(g["env_floor_s"], b / g["env_rate"])  # noqa: E731
     n_env = steps / E
@@ -84,7 +87,7 @@ def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, 
     if program == "ppo":
         updates = steps / (config.ppo_n_steps * E)
         grad = updates * config.ppo_epochs * config.ppo_minibatches * g["ppo_grad_s"]
-        return g["compile_s"] + n_env * t_env(n_lanes * E) + grad + evals
+        return g["ppo_compile_s"] + n_env * t_env(n_lanes * E) + grad + evals
     grad = steps / (100 * E) * config.ddpg_train_steps * g["grad_s"]
     env = n_env * t_env(n_lanes * E) * (g["lstm_factor"] if program == "lep" else 1.0)
     return g["compile_s"] + env + grad + evals
@@ -259,9 +262,9 @@ def status_table(rows) -> str:
 
 
 def default_parallel_units() -> int:
-    """Units trained at the same time by default: 1; ``LEPJAX_PARALLEL_UNITS`` (a positive int) sets
-    more (on a CPU one per core helps: an XLA:CPU training program keeps about one core busy,
-    BENCHMARKS.md "The main command")."""
+    """Units trained at the same time by default: on a CPU one per usable core (an XLA:CPU training
+    program keeps about one core busy; BENCHMARKS.md "The main command"), on a GPU 1 (a unit's lanes
+    fill it); ``LEPJAX_PARALLEL_UNITS`` (a positive int) sets the number."""
     import os  # noqa: PLC0415
 
     text = os.environ.get("LEPJAX_PARALLEL_UNITS", "").strip()
@@ -269,7 +272,11 @@ def default_parallel_units() -> int:
         if not text.isdigit() or int(text) < 1:
             raise ValueError(f"LEPJAX_PARALLEL_UNITS={text!r}: give a positive int (units trained at once)")
         return int(text)
-    return 1  # opt-in for now: Ctrl-C with units in threads did not always stop the command (issue 15)
+    if jax.default_backend() != "cpu":
+        return 1
+    from lepjax._config import usable_cores  # noqa: PLC0415
+
+    return usable_cores()
 
 
 SIGNAL_POLL_S = 0.5
@@ -277,27 +284,21 @@ SIGNAL_POLL_S = 0.5
 or training one), and the main thread raises KeyboardInterrupt only once it runs Python again."""
 
 
-def _called(fn) -> Future:
-    """``fn()`` called here, its result or exception (not KeyboardInterrupt) as a done Future."""
-    fut = Future()
-    try:
-        fut.set_result(fn())
-    except Exception as e:  # noqa: BLE001  (handed to the caller)
-        fut.set_exception(e)
-    return fut
-
-
-def _in_thread(fn, name: str) -> Future:
-    """``fn()`` in a daemon thread (an interrupted command exits without waiting for it)."""
+def _started(fn, thread: str = None) -> Future:
+    """``fn()``'s result or exception as a Future: called here (``thread`` None; KeyboardInterrupt is
+    raised, not kept) or in a daemon thread named ``thread`` (an interrupted command exits without it)."""
     fut = Future()
 
-    def target():
+    def call():
         try:
             fut.set_result(fn())
-        except BaseException as e:  # noqa: BLE001  (handed to the caller)
+        except (BaseException if thread else Exception) as e:  # noqa: BLE001  (handed to the caller)
             fut.set_exception(e)
 
-    threading.Thread(target=target, name=name, daemon=True).start()
+    if thread is None:
+        call()
+    else:
+        threading.Thread(target=call, name=thread, daemon=True).start()
     return fut
 
 
@@ -325,7 +326,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     Path(results).mkdir(parents=True, exist_ok=True)
     _note_config(results, config)
     opts = CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None
-    registry = Registry(opts, progress=progress)
+    registry = Registry(opts, workers=max(COMPILE_WORKERS, parallel), progress=progress)  # a compiler per unit
     prepared, lock, stop = {}, threading.Lock(), threading.Event()
     ran, skipped, failed, errors = [], [], [], []
     wanted = [u for u in units if only is None or u.name in set(only)]
@@ -356,7 +357,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                 except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
                     return
                 if prepared[u.name].init.n_devices == 1:
-                    registry.precompile(prepared[u.name].lower_specs())
+                    registry.precompile(prepared[u.name].lower_specs(), ahead=True)
 
     def run_unit(u, held):
         """One claimed unit from start to finish; returns its record (raises what it raised)."""
@@ -417,9 +418,9 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                     continue
                 started = True
                 if parallel == 1:  # here, one by one
-                    finish(u, _called(lambda u=u, held=held: run_unit(u, held)))
+                    finish(u, _started(lambda u=u, held=held: run_unit(u, held)))
                     break
-                inflight[u.name] = (u, held, _in_thread(lambda u=u, held=held: run_unit(u, held), f"lepjax-unit-{u.name}"))
+                inflight[u.name] = (u, held, _started(lambda u=u, held=held: run_unit(u, held), f"lepjax-unit-{u.name}"))
             if not inflight:
                 if started:  # one by one: look for the next ready unit
                     continue
@@ -435,6 +436,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
         inflight = {}
     except KeyboardInterrupt:  # units in threads stop at their next chunk (U.Cancelled); free them now
         stop.set()
+        registry.cancel()
         for _, held, _ in inflight.values():
             held.release()
         raise

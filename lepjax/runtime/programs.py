@@ -5,8 +5,9 @@
   compiled = progs.get(key, lambda: jitted.lower(*args))    # ready, pending (waits), or compiled now
   out = compiled(*args)
 
-Tracing holds the GIL, so one thread traces every pending program in order while ``COMPILE_WORKERS``
-threads compile them (XLA compiles one program on about one core). A failed background compilation
+Tracing holds the GIL, so one thread per ``precompile`` traces its programs in order while
+``COMPILE_WORKERS`` threads, shared by all of them, compile them first come first served (XLA compiles
+one program on about one core, so more at once only slow the first ones down). A failed background compilation
 is retried by ``get`` in the caller's thread, where its error then surfaces. ``compiler_options``
 (e.g. ``CPU_FAST_COMPILE``) are passed to every compilation. On the persistent compilation cache
 (``lepjax._config.enable_cache``) a program compiled in an earlier process loads in seconds.
@@ -32,7 +33,11 @@ class Registry:
         self.progress = progress  # a lepjax.runtime.progress.Progress, or None (silent)
         self.workers = workers
         self._programs = {}
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # (a Future's callbacks run where it is set, under this lock)
+        self._urgent = threading.Condition(self._lock)  # notified when an urgent program is ready
+        self._n_urgent = 0  # programs precompiled not ``ahead`` and not compiled yet
+        self._pool = None  # the background compilers: ``workers`` threads shared by every precompile
+        self._cancelled = threading.Event()
         self.compile_s = {}  # key -> seconds its compilation took (tracing + XLA), wherever it ran
 
     def _compile(self, key, lowered_or_lower):
@@ -67,42 +72,84 @@ class Registry:
     def has(self, key) -> bool:
         return key in self._programs
 
-    def precompile(self, specs) -> None:
+    def precompile(self, specs, ahead: bool = False) -> None:
         """Trace and compile ``specs`` = [(key, lower)] in the background, in order (keys already
-        known are skipped)."""
+        known are skipped). ``ahead``: programs needed later, which start compiling only once no
+        other precompiled program waits (a program needed now is not queued behind them)."""
         todo = []
         with self._lock:
+            if self._cancelled.is_set():
+                return
             for key, lower in specs:
                 if key not in self._programs:
                     fut = concurrent.futures.Future()
                     self._programs[key] = fut
                     todo.append((key, fut, lower))
+                    if not ahead:
+                        self._n_urgent += 1
+                        fut.add_done_callback(self._urgent_done)
         if not todo:
             return
         if self.progress is not None:
             for i, (key, fut, _) in enumerate(todo):
                 self.progress.track(_name(key), fut, left=len(todo) - 1 - i)
-        pool = concurrent.futures.ThreadPoolExecutor(max(1, self.workers), thread_name_prefix="lepjax-compile")
+        with self._lock:
+            if self._pool is None:
+                self._pool = concurrent.futures.ThreadPoolExecutor(max(1, self.workers), thread_name_prefix="lepjax-compile")
+            pool = self._pool
 
         def compile_one(key, fut, lowered, t_trace):
             try:
-                fut.set_result(self._compile(key, lowered))
+                value = self._compile(key, lowered)
                 self.compile_s[key] += t_trace
+                with self._lock:
+                    if not fut.done():  # not cancelled meanwhile
+                        fut.set_result(value)
             except BaseException as e:  # noqa: BLE001
-                fut.set_exception(e)
+                with self._lock:
+                    if not fut.done():
+                        fut.set_exception(e)
 
         def trace_all():
+            if ahead:
+                with self._lock:
+                    self._urgent.wait_for(lambda: self._n_urgent == 0 or self._cancelled.is_set())
             for key, fut, lower in todo:
+                if self._cancelled.is_set():
+                    break
                 t0 = time.perf_counter()
                 try:
                     lowered = lower()
                 except BaseException as e:  # noqa: BLE001
-                    fut.set_exception(e)
+                    with self._lock:
+                        if not fut.done():
+                            fut.set_exception(e)
                     continue
-                pool.submit(compile_one, key, fut, lowered, time.perf_counter() - t0)
-            pool.shutdown(wait=False)
+                try:
+                    pool.submit(compile_one, key, fut, lowered, time.perf_counter() - t0)
+                except RuntimeError:  # cancelled while this one traced
+                    break
 
         threading.Thread(target=trace_all, name="lepjax-trace", daemon=True).start()
+
+    def _urgent_done(self, _fut) -> None:
+        with self._lock:
+            self._n_urgent -= 1
+            self._urgent.notify_all()
+
+    def cancel(self) -> None:
+        """Compile nothing more in the background (Ctrl-C): queued programs are dropped; one XLA is
+        compiling now finishes, and Python waits for it at exit (the ``lepjax`` command does not)."""
+        with self._lock:
+            self._cancelled.set()
+            for key, value in list(self._programs.items()):
+                if isinstance(value, concurrent.futures.Future) and not value.done():
+                    value.cancel()  # whoever waits on it compiles it in its own thread instead
+                    del self._programs[key]
+            self._urgent.notify_all()
+            pool = self._pool
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _name(key) -> str:

@@ -96,14 +96,16 @@ class Progress:
 
     def track(self, name: str, future, left: int = 0):
         """Report a background compilation: compiling now, compiled when ``future`` completes (a
-        failure prints "compiling NAME failed", its error surfaces where the result is used)."""
+        failure prints "compiling NAME failed", its error surfaces where the result is used; a cancelled one
+        prints nothing)."""
         self.compiling(name, left)
 
         def done(f):
             if f.cancelled() or f.exception() is not None:
                 with self._lock:
                     self._active.pop(name, None)
-                self._print(f"compiling {name} failed; it is compiled again when it is needed")
+                if not f.cancelled():  # cancelled: the run is being interrupted
+                    self._print(f"compiling {name} failed; it is compiled again when it is needed")
             else:
                 self.compiled(name)
 

@@ -1,0 +1,55 @@
+"""lepjax.runtime.programs: programs compiled ahead in the background, and dropped on Ctrl-C."""
+import io
+import threading
+
+import jax
+import jax.numpy as jnp
+
+from lepjax.runtime.programs import Registry
+from lepjax.runtime.progress import Progress
+
+
+def _lower(k, gate=None):
+    def lower():
+        if gate is not None:
+            gate.wait(60)
+        return jax.jit(lambda x: x * k + 1.0).lower(jnp.zeros(3))
+    return lower
+
+
+def test_precompiled_programs_are_used_and_cancel_drops_the_queued_ones():
+    out = io.StringIO()
+    reg = Registry(progress=Progress(stream=out, heartbeat_s=1000))
+    reg.precompile([("a", _lower(2.0))])
+    assert float(reg.get("a", _lower(2.0))(jnp.ones(3))[0]) == 3.0  # from the background
+    gate = threading.Event()
+    reg.precompile([("b", _lower(3.0, gate)), ("c", _lower(4.0))])  # b traces until the gate opens
+    reg.cancel()
+    gate.set()
+    assert not reg.has("b") and not reg.has("c")  # queued: dropped, never compiled behind
+    assert float(reg.get("c", _lower(4.0))(jnp.ones(3))[0]) == 5.0  # compiled here when needed
+    reg.precompile([("d", _lower(5.0))])
+    assert not reg.has("d")  # nothing starts after a cancel
+    reg.progress.close()
+    assert "failed" not in out.getvalue(), out.getvalue()
+
+
+def test_programs_compiled_ahead_wait_for_the_ones_needed_now():
+    reg = Registry(workers=2)
+    traced, gate = [], threading.Event()
+
+    def lower(name, k, wait=None):
+        def f():
+            if wait is not None:
+                wait.wait(60)
+            traced.append(name)
+            return jax.jit(lambda x: x * k).lower(jnp.zeros(2))
+        return f
+
+    reg.precompile([("later", lower("later", 2.0))], ahead=True)  # nothing urgent: starts at once
+    assert float(reg.get("later", None)(jnp.ones(2))[0]) == 2.0
+    reg.precompile([("now", lower("now", 3.0, gate))])
+    reg.precompile([("next", lower("next", 4.0))], ahead=True)
+    threading.Timer(0.5, gate.set).start()
+    assert float(reg.get("next", None)(jnp.ones(2))[0]) == 4.0
+    assert traced == ["later", "now", "next"]  # "next" waited for "now" although a compiler was free
