@@ -153,7 +153,10 @@ def _results(args):
     from lepjax.experiments.results import default_path, write_results
 
     path = args.path or default_path(args.out)
-    print(write_results(args.out, path, force=args.force))
+    if args.campaign is not None and not (Path(args.campaign) / "units").is_dir():
+        raise ValueError(f"--campaign {args.campaign}: no units/ folder there; give a campaign's results folder "
+                         "(e.g. experiments/results/paper)")
+    print(write_results(args.out, path, force=args.force, campaign=args.campaign))
     print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -273,6 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--path", default=None, help="the file to write (default: <out>/RESULTS.md); an existing file "
                    "is not replaced by one that holds fewer results unless --force")
     q.add_argument("--force", action="store_true", help="replace --path even if it loses results")
+    q.add_argument("--campaign", default=None, help="also list the units and runs of a paper-scale campaign "
+                   "under way in this results folder (e.g. experiments/results/paper)")
 
     t = command("train", "train lanes (seeds x task instances) of one agent on one task; writes params.npz "
                 "and curves.json")

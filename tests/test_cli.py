@@ -189,3 +189,15 @@ def test_no_warp_noise_on_import_and_the_module_runs():
                           cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=300)
     assert proc.returncode == 0 and "usage: lepjax bench" in proc.stdout
     assert "Failed to import" not in proc.stdout + proc.stderr
+
+
+def test_results_with_a_campaign_under_way(tmp_path, capsys):
+    run = tmp_path / "runs" / "quick"
+    _fake_run(run, "fig4", "quick")
+    assert cli.main(["results", "--out", str(run), "--campaign", str(tmp_path / "nowhere")]) == 2
+    assert "--campaign " in _err(capsys) and not (run / "RESULTS.md").exists()  # checked before writing
+    assert cli.main(["results", "--out", str(run), "--campaign", str(ROOT / results.PAPER_CAMPAIGN)]) == 0
+    text = (run / "RESULTS.md").read_text()
+    assert "| fig4 | " in text
+    has_units = any((ROOT / results.PAPER_CAMPAIGN / "units").glob("*/record.json"))
+    assert ("## The paper-scale campaign so far" in text) == has_units

@@ -20,7 +20,8 @@ def _call(mode, results, out, gpu_dir, call_s, budget="900", **env_extra):
     out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, OUT=str(out), GPU_DIR=str(gpu_dir), SET="figures=fig3", CALL_S=str(call_s),
                GPU_CACHE=str(gpu_dir / "no-carried-cache"),
-               PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}", **env_extra)
+               PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    env.update(env_extra)
     args = ["bash", str(DEVICE / "campaign.sh"), mode, str(results), "tiny", budget]
     proc = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True, timeout=1200)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]

@@ -33,3 +33,28 @@ def test_fig7_pooled_methods_are_the_papers():
     assert verdict == "DDPG mean never reaches the threshold: reproduced"
     nobody = {k: _row(0.0, math.inf, 102_400) for k in stats}
     assert results._kuka_row("fig7", nobody)[1] == "inconclusive: no run of any method reached the threshold"
+
+
+def test_campaign_lines_count_the_runs_of_the_finished_paper_units(tmp_path):
+    import numpy as np
+
+    from lepjax.experiments import campaign, configs
+    from lepjax.runtime import records
+
+    assert results.campaign_lines(tmp_path) == []  # no units there
+    root = results.PAPER_CAMPAIGN
+    lines = results.campaign_lines(root)
+    if not lines:
+        return  # no paper unit committed yet
+    cfg = configs.preset("paper")
+    done = [u for u in campaign.plan(cfg) if records.is_done(f"{root}/units", u.name)]
+    assert f"{len(done)} of {len(campaign.plan(cfg))} units done" in "\n".join(lines)
+    runs = {}  # (fig, task, group) -> [(solved, final)], over every finished train unit
+    for u in (u for u in done if u.kind == "train"):
+        curves = records.load_npz(f"{root}/units/{u.name}/curves.npz")
+        for i, ln in enumerate(u.lanes):
+            runs.setdefault((ln.fig, ln.task, ln.group), []).append((curves["solved"][i], curves["final_normalised"][i]))
+    for (fig, task, group), r in runs.items():
+        row = next(x for x in lines if x.startswith(f"| {fig} | {task} | {group} |"))
+        n, k = len(r), int(sum(x[0] for x in r))
+        assert f"| {n} | {k} ({k / n:.0%}) | {np.mean([x[1] for x in r]):.3f} |" in row, row
