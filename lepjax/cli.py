@@ -153,9 +153,6 @@ def _results(args):
     from lepjax.experiments.results import default_path, write_results
 
     path = args.path or default_path(args.out)
-    if args.campaign is not None and not (Path(args.campaign) / "units").is_dir():
-        raise ValueError(f"--campaign {args.campaign}: no units/ folder there; give a campaign's results folder "
-                         "(e.g. experiments/results/paper)")
     print(write_results(args.out, path, force=args.force, campaign=args.campaign))
     print(f"wrote {path}", file=sys.stderr)
     return 0

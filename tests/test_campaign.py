@@ -301,9 +301,8 @@ def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
     cfg = configs.preset("paper")
     root = REPO / "experiments" / "results" / "paper" / "units"
     by_name = {u.name: u for u in campaign.plan(cfg)}
-    done = [d.name for d in sorted(root.iterdir()) if (d / "record.json").exists()] if root.exists() else []
-    if not done:
-        pytest.skip("no paper unit has run yet")
+    done = [d.name for d in sorted(root.iterdir()) if (d / "record.json").exists()]
+    assert {"ppo", "lep1"} <= set(done)  # committed from the first GPU runs
     for name in done:
         rec = records.read_record(root, name)
         assert rec["digest"] == by_name[name].digest, f"{name}: made with another config"

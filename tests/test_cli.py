@@ -199,5 +199,4 @@ def test_results_with_a_campaign_under_way(tmp_path, capsys):
     assert cli.main(["results", "--out", str(run), "--campaign", str(ROOT / results.PAPER_CAMPAIGN)]) == 0
     text = (run / "RESULTS.md").read_text()
     assert "| fig4 | " in text
-    has_units = any((ROOT / results.PAPER_CAMPAIGN / "units").glob("*/record.json"))
-    assert ("## The paper-scale campaign so far" in text) == has_units
+    assert "## The paper-scale campaign so far" in text and "| ppo | done |" in text

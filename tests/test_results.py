@@ -44,8 +44,7 @@ def test_campaign_lines_count_the_runs_of_the_finished_paper_units(tmp_path):
     assert results.campaign_lines(tmp_path) == []  # no units there
     root = results.PAPER_CAMPAIGN
     lines = results.campaign_lines(root)
-    if not lines:
-        return  # no paper unit committed yet
+    assert lines, f"{root} holds committed paper units"
     cfg = configs.preset("paper")
     done = [u for u in campaign.plan(cfg) if records.is_done(f"{root}/units", u.name)]
     assert f"{len(done)} of {len(campaign.plan(cfg))} units done" in "\n".join(lines)

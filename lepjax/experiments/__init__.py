@@ -59,11 +59,6 @@ def config(fig: str, preset: str, pairs=()):
     return configs.with_overrides(configs.preset(preset, figures=_campaign_figs(fig)), pairs)
 
 
-REFERENCE_NICE = 10
-"""Niceness of the thread computing the figures' do-nothing lines while the units compile and train
-(ours): on a 2-core CPU its 27 s of compilation otherwise slows the first unit's."""
-
-
 def reproduce(fig: str, preset: str = "quick", out="runs", *, pairs=(), budget_s: float = None, verbose: bool = True,
               progress=None) -> dict:
     """Run ``fig`` ("all": every KUKA figure as one campaign) at ``preset`` into ``out``, then write
@@ -88,13 +83,6 @@ def reproduce(fig: str, preset: str = "quick", out="runs", *, pairs=(), budget_s
     from lepjax.experiments.zero_action import zero_action_return  # noqa: PLC0415
 
     def references():
-        import os  # noqa: PLC0415
-
-        if hasattr(os, "setpriority"):  # this thread only (Linux): its compile yields the cores to the units'
-            try:
-                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), REFERENCE_NICE)
-            except OSError:
-                pass
         for task in sorted({FIG_TASK[f] for f in cfg.figures}):
             try:
                 zero_action_return(task)

@@ -255,6 +255,9 @@ def write_results(out_root, path=None, force: bool = False, campaign=None) -> st
     path = Path(path) if path is not None else default_path(out_root)
     _check_out(out_root)
     check_writable(path, "--path", kind="file")
+    if campaign is not None and not (Path(campaign) / "units").is_dir():
+        raise UserError(f"--campaign {campaign}: no units/ folder there; give a campaign's results folder "
+                        f"(e.g. {PAPER_CAMPAIGN})")
     table = rows(out_root)
     if path.exists() and not force:
         lost = lost_results(path.read_text(encoding="utf-8", errors="replace"), table)
