@@ -308,3 +308,24 @@ def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
         assert rec["digest"] == by_name[name].digest, f"{name}: made with another config"
         assert "H100" in rec["device"] or "H200" in rec["device"], rec["device"]
         assert abs(by_name[name].est_s - rec["wall_s"]) <= 0.15 * rec["wall_s"], (name, by_name[name].est_s, rec["wall_s"])
+
+
+def test_only_runs_its_units_in_the_order_given(tmp_path, monkeypatch):
+    """``--only B A`` tries B first (a device call starts with the units whose programs its cache holds);
+    a name that is no unit is refused with one line before anything runs."""
+    import types
+
+    order = []
+
+    def fake_run(config, unit, units_root, **kw):
+        order.append(unit.name)
+        records.write_json(Path(units_root) / unit.name / "record.json", {"unit": unit.name, "wall_s": 0.0})
+        return {"wall_s": 0.0}
+
+    monkeypatch.setattr(campaign.U, "prepare_train", lambda *a, **k: types.SimpleNamespace(init=types.SimpleNamespace(n_devices=2)))
+    monkeypatch.setattr(campaign.U, "run", fake_run)
+    with pytest.raises(ValueError, match="--only fig3-nosie: no such unit"):
+        campaign.run(tmp_path, TINY3, only=["fig3-nosie"], verbose=False, parallel=1)
+    assert order == []
+    out = campaign.run(tmp_path, TINY3, only=["fig3-noise", "fig3-ppo"], verbose=False, parallel=1)
+    assert order == ["fig3-noise", "fig3-ppo"] and out["ran"] == ["fig3-ppo", "fig3-noise"]  # ran: plan order

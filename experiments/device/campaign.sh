@@ -20,13 +20,16 @@
 # with the next session's start (carry=[".whl", ".gpu_cache"]; 64 MiB in all), which restores it.
 #
 # Environment: CALL_S (seconds a call polls, default 560), GPU_DIR (the worker's folder, default
-# runs/gpu), GPU_CACHE (the carried cache parts, default .gpu_cache), SET (CampaignConfig overrides for --set, e.g. "figures=fig3"), LEPJAX_CACHE_DIR (default
+# runs/gpu), GPU_CACHE (the carried cache parts, default .gpu_cache), SET (CampaignConfig overrides for --set, e.g. "figures=fig3"),
+# ONLY (start: the units to run, in this order, e.g. "noise.0 noise.1 lep1_ddpg": those whose programs the
+# carried cache holds first, while the others compile ahead), LEPJAX_CACHE_DIR (default
 # .jax_cache). tests/test_device_scripts.py runs start / collect / unpack on the CPU with the tiny preset.
 MODE=${1:?start, collect or cache}; RESULTS=${2:?results folder}; PRESET=${3:-paper}; BUDGET=${4:-1500}
 CALL_S=${CALL_S:-560}; GPU_DIR=${GPU_DIR:-runs/gpu}; GPU_CACHE=${GPU_CACHE:-.gpu_cache}; OUT=${OUT:?the folder whose files come back}
 T0=$(date +%s)
 WORK=$GPU_DIR/$(basename "$RESULTS"); LOG=$GPU_DIR/worker.log; SENT=$GPU_DIR/sent.txt; PID=$GPU_DIR/worker.pid
 SET_ARGS=(); [ -n "$SET" ] && SET_ARGS=(--set $SET)
+ONLY_ARGS=(); [ -n "$ONLY" ] && ONLY_ARGS=(--only $ONLY)
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false LEPJAX_CACHE_DIR=${LEPJAX_CACHE_DIR:-$PWD/.jax_cache}
 export PYTHONPATH=/tmp/site:$PWD
 if [ "$MODE" = start ]; then
@@ -41,7 +44,7 @@ if [ "$MODE" = start ]; then
   fi
   mkdir -p "$RESULTS" "$WORK" && cp -rn "$RESULTS"/. "$WORK"/ && touch "$SENT"
   ls "$WORK/units" 2>/dev/null >> "$SENT"  # units that came with the results folder go back to nobody
-  setsid nohup python3 -m lepjax.cli campaign run "$WORK" --preset "$PRESET" "${SET_ARGS[@]}" --budget-s "$BUDGET" \
+  setsid nohup python3 -m lepjax.cli campaign run "$WORK" --preset "$PRESET" "${SET_ARGS[@]}" --budget-s "$BUDGET" "${ONLY_ARGS[@]}" \
     > "$LOG" 2>&1 < /dev/null &
   echo $! > "$PID"
   echo "worker started: pid $(cat "$PID"), budget $BUDGET s"

@@ -307,7 +307,8 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
         parallel: int = None) -> dict:
     """Run the ready units of ``config`` in plan order, each claimed by this worker (other workers
     sharing ``results`` skip it), until none is ready or the next one's estimate exceeds what is left
-    of ``budget_s`` (None: no budget). ``only``: unit names to restrict to; ``max_units``: at most that
+    of ``budget_s`` (None: no budget). ``only``: unit names to restrict to, tried in
+    that order (a unit still waits for its inputs); ``max_units``: at most that
     many; ``parallel``: units trained at the same time, each in its own thread (default
     ``default_parallel_units()``; 1 runs them one by one in this thread). The next ready train units
     are compiled in the background while units run. ``progress``: a ``lepjax.runtime.progress.Progress``
@@ -321,6 +322,9 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     worker = worker or claims.worker_id()
     units = plan(config)
     by_name = {u.name: u for u in units}
+    unknown = [n for n in (only or []) if n not in by_name]
+    if unknown:
+        raise ValueError(f"campaign: --only {' '.join(unknown)}: no such unit; `lepjax campaign plan` lists them")
     units_root, claims_dir, failed_dir = _paths(results)
     check_folder(results, config, units)
     Path(results).mkdir(parents=True, exist_ok=True)
@@ -329,7 +333,8 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     registry = Registry(opts, workers=max(COMPILE_WORKERS, parallel), progress=progress)  # a compiler per unit
     prepared, lock, stop = {}, threading.Lock(), threading.Event()
     ran, skipped, failed, errors = [], [], [], []
-    wanted = [u for u in units if only is None or u.name in set(only)]
+    wanted = units if only is None else sorted((u for u in units if u.name in set(only)),
+                                               key=lambda u: list(only).index(u.name))  # in the order asked
 
     def say(text):
         if progress is not None:

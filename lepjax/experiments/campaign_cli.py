@@ -16,7 +16,7 @@ def add_parser(sub, formatter=None, preset_help: str = "") -> None:
     c.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="config overrides (CampaignConfig)")
     c.add_argument("--budget-s", type=float, default=None, help="run: start no unit whose estimate exceeds what "
                    "is left of this many seconds (default: no budget)")
-    c.add_argument("--only", nargs="*", default=None, metavar="UNIT", help="run: these units only")
+    c.add_argument("--only", nargs="*", default=None, metavar="UNIT", help="run: these units only, in this order (each still after its inputs)")
     c.add_argument("--max-units", type=int, default=None, help="run: at most this many units")
     c.add_argument("--worker", default=None, help="run: this worker's name in claims (default host:pid:random)")
     c.add_argument("--json", default=None, help="plan / status: also write the rows to this JSON file")
