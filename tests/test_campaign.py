@@ -329,3 +329,44 @@ def test_only_runs_its_units_in_the_order_given(tmp_path, monkeypatch):
     assert order == []
     out = campaign.run(tmp_path, TINY3, only=["fig3-noise", "fig3-ppo"], verbose=False, parallel=1)
     assert order == ["fig3-noise", "fig3-ppo"] and out["ran"] == ["fig3-ppo", "fig3-noise"]  # ran: plan order
+
+
+def test_on_a_cpu_a_compilation_ahead_takes_a_slot_in_plan_order(tmp_path, monkeypatch):
+    """Two slots, fig 3: PPO starts, then DDPG + LEP1 (before noise in plan order, waiting for LEP1)
+    compiles in the second slot, and the noise unit starts only once that compilation is done."""
+    import threading
+    import types
+
+    events, lock = [], threading.Lock()
+
+    def note(what):
+        with lock:
+            events.append(what)
+
+    class Lowered:
+        def __init__(self, key):
+            self.key = key
+
+        def compile(self, compiler_options=None):
+            time.sleep(0.3)
+            note(("compiled",) + self.key)
+            return lambda *a: None
+
+    def fake_prepare(config, unit, units_root, shapes_only=False):
+        specs = [((unit.name, p), lambda p=p: Lowered((unit.name, p))) for p in ("init", "chunk")]
+        return types.SimpleNamespace(init=types.SimpleNamespace(n_devices=1), lower_specs=lambda: specs)
+
+    def fake_run(config, unit, units_root, **kw):
+        note(("start", unit.name))
+        time.sleep(1.5 if unit.name == "fig3-ppo" else 0.1)
+        records.write_json(Path(units_root) / unit.name / "record.json", {"unit": unit.name, "wall_s": 0.0})
+        return {"wall_s": 0.0}
+
+    monkeypatch.setattr(campaign.U, "prepare_train", fake_prepare)
+    monkeypatch.setattr(campaign.U, "run", fake_run)
+    out = campaign.run(tmp_path, TINY3, verbose=False, parallel=2)
+    assert out["done"] and out["ran"] == [u.name for u in campaign.plan(TINY3)]
+    at = {e: i for i, e in enumerate(events)}
+    compiled = max(at[("compiled", "fig3-lep1_ddpg", p)] for p in ("init", "chunk"))
+    assert at[("start", "fig3-ppo")] < compiled < at[("start", "fig3-noise")] < at[("start", "fig3-lep1")]
+    assert sum(e[0] == "compiled" and e[1] == "fig3-lep1_ddpg" for e in events) == 2  # compiled once

@@ -331,7 +331,12 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     _note_config(results, config)
     opts = CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None
     registry = Registry(opts, workers=max(COMPILE_WORKERS, parallel), progress=progress)  # a compiler per unit
+    # On a CPU the units' compilations and trainings share its cores: a compilation ahead then takes one
+    # of the ``parallel`` slots, given in plan order (the pipeline's chain first), instead of slowing
+    # the units that run (BENCHMARKS.md "The main command"). On a GPU the host compiles beside it.
+    slot_compiles = parallel > 1 and jax.default_backend() == "cpu"
     prepared, lock, stop = {}, threading.Lock(), threading.Event()
+    compiling = {}  # slot_compiles: unit name -> Futures of its programs compiling ahead in a slot
     ran, skipped, failed, errors = [], [], [], []
     wanted = units if only is None else sorted((u for u in units if u.name in set(only)),
                                                key=lambda u: list(only).index(u.name))  # in the order asked
@@ -364,6 +369,29 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                 if prepared[u.name].init.n_devices == 1:
                     registry.precompile(prepared[u.name].lower_specs(), ahead=True)
 
+    def compiles_first(u) -> bool:
+        """slot_compiles: whether ``u`` is an LEP train unit still waiting for its inputs, not compiled."""
+        return (u.kind == "train" and u.program == "lep" and u.name not in compiling and not ready(u)
+                and not records.is_done(units_root, u.name) and u.name not in claims.active(claims_dir))
+
+    def compile_in_slot(u) -> None:
+        """slot_compiles: set up ``u`` (untrained LEPs stand in for its inputs) and compile its programs
+        now, in a slot of their own."""
+        compiling[u.name] = []  # tried once
+        try:
+            tp = U.prepare_train(config, u, units_root, shapes_only=True)
+        except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
+            return
+        if tp.init.n_devices == 1:
+            with lock:
+                prepared[u.name] = tp
+            compiling[u.name] = registry.precompile(tp.lower_specs())
+
+    def compiles_in_slots() -> int:
+        for name in [n for n, futs in compiling.items() if all(f.done() for f in futs)]:
+            compiling[name] = []  # done: keeps its name, so it is not compiled again
+        return sum(1 for futs in compiling.values() if futs)
+
     def run_unit(u, held):
         """One claimed unit from start to finish; returns its record (raises what it raised)."""
         with held:
@@ -378,7 +406,8 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                     tp = U.prepare_train(config, u, units_root)
                 if tp is not None and tp.init.n_devices == 1:
                     registry.precompile(tp.lower_specs())
-                prepare_ahead()
+                if not slot_compiles:
+                    prepare_ahead()
                 return U.run(config, u, units_root, sources=[by_name[d] for d in u.deps if by_name[d].kind == "train"],
                              registry=registry, progress=progress, prepared=tp, verbose=False, worker=worker,
                              stop=stop)
@@ -410,12 +439,18 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
             started = False
             todo = [u for u in wanted if ready(u) and u.name not in failed and u.name not in ran
                     and u.name not in inflight]
-            while todo and len(inflight) < parallel and (max_units is None or len(ran) + len(inflight) < max_units):
+            while todo and len(inflight) + (compiles_in_slots() if slot_compiles else 0) < parallel and (
+                    max_units is None or len(ran) + len(inflight) < max_units):
                 fits = [x for x in todo if left() is None or x.est_s <= left()]
                 skipped += [x.name for x in todo if x not in fits]
                 if not fits:
                     break
                 u = fits[0]
+                if slot_compiles:  # a train unit before it in plan order, waiting for inputs: compile that first
+                    early = next((x for x in wanted[:wanted.index(u)] if compiles_first(x)), None)
+                    if early is not None:
+                        compile_in_slot(early)
+                        continue
                 todo.remove(u)
                 held = claims.claim(claims_dir, u.name, worker)
                 if held is None:  # another worker runs it
@@ -429,8 +464,10 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
             if not inflight:
                 if started:  # one by one: look for the next ready unit
                     continue
-                break
-            wait([f for _, _, f in inflight.values()], timeout=SIGNAL_POLL_S, return_when=FIRST_COMPLETED)
+                if not (slot_compiles and todo and compiles_in_slots()):
+                    break
+            wait([f for _, _, f in inflight.values()] + [f for fs in compiling.values() for f in fs],
+                 timeout=SIGNAL_POLL_S, return_when=FIRST_COMPLETED)
             for name in [n for n, (_, _, f) in inflight.items() if f.done()]:
                 u, _, fut = inflight.pop(name)
                 finish(u, fut)

@@ -72,14 +72,17 @@ class Registry:
     def has(self, key) -> bool:
         return key in self._programs
 
-    def precompile(self, specs, ahead: bool = False) -> None:
+    def precompile(self, specs, ahead: bool = False) -> list:
         """Trace and compile ``specs`` = [(key, lower)] in the background, in order (keys already
         known are skipped). ``ahead``: programs needed later, which start compiling only once no
-        other precompiled program waits (a program needed now is not queued behind them)."""
+        other precompiled program waits (a program needed now is not queued behind them). Returns
+        the Futures of the programs still compiling (those of ``specs`` that were compiling already
+        included)."""
         todo = []
         with self._lock:
             if self._cancelled.is_set():
-                return
+                return []
+            waiting = [v for k, _ in specs if isinstance(v := self._programs.get(k), concurrent.futures.Future)]
             for key, lower in specs:
                 if key not in self._programs:
                     fut = concurrent.futures.Future()
@@ -89,7 +92,7 @@ class Registry:
                         self._n_urgent += 1
                         fut.add_done_callback(self._urgent_done)
         if not todo:
-            return
+            return waiting
         if self.progress is not None:
             for i, (key, fut, _) in enumerate(todo):
                 self.progress.track(_name(key), fut, left=len(todo) - 1 - i)
@@ -131,6 +134,7 @@ class Registry:
                     break
 
         threading.Thread(target=trace_all, name="lepjax-trace", daemon=True).start()
+        return waiting + [fut for _, fut, _ in todo]
 
     def _urgent_done(self, _fut) -> None:
         with self._lock:
