@@ -348,7 +348,7 @@ def test_on_a_cpu_a_compilation_ahead_takes_a_slot_in_plan_order(tmp_path, monke
             self.key = key
 
         def compile(self, compiler_options=None):
-            time.sleep(0.3)
+            time.sleep(0.1 if self.key[-1] == "init" else 1.0)
             note(("compiled",) + self.key)
             return lambda *a: None
 
@@ -362,9 +362,17 @@ def test_on_a_cpu_a_compilation_ahead_takes_a_slot_in_plan_order(tmp_path, monke
         records.write_json(Path(units_root) / unit.name / "record.json", {"unit": unit.name, "wall_s": 0.0})
         return {"wall_s": 0.0}
 
+    looks, is_done = [0], campaign.records.is_done
+
+    def counted_is_done(*a):  # the main thread waits on the programs compiling, it does not spin
+        looks[0] += 1
+        return is_done(*a)
+
     monkeypatch.setattr(campaign.U, "prepare_train", fake_prepare)
     monkeypatch.setattr(campaign.U, "run", fake_run)
+    monkeypatch.setattr(campaign.records, "is_done", counted_is_done)
     out = campaign.run(tmp_path, TINY3, verbose=False, parallel=2)
+    assert looks[0] < 400, f"{looks[0]} looks at the units' records in a few seconds"
     assert out["done"] and out["ran"] == [u.name for u in campaign.plan(TINY3)]
     at = {e: i for i, e in enumerate(events)}
     compiled = max(at[("compiled", "fig3-lep1_ddpg", p)] for p in ("init", "chunk"))

@@ -466,7 +466,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                     continue
                 if not (slot_compiles and todo and compiles_in_slots()):
                     break
-            wait([f for _, _, f in inflight.values()] + [f for fs in compiling.values() for f in fs],
+            wait([f for _, _, f in inflight.values()] + [f for fs in compiling.values() for f in fs if not f.done()],
                  timeout=SIGNAL_POLL_S, return_when=FIRST_COMPLETED)
             for name in [n for n, (_, _, f) in inflight.items() if f.done()]:
                 u, _, fut = inflight.pop(name)
