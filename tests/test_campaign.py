@@ -331,13 +331,14 @@ def test_only_runs_its_units_in_the_order_given(tmp_path, monkeypatch):
     assert order == ["fig3-noise", "fig3-ppo"] and out["ran"] == ["fig3-ppo", "fig3-noise"]  # ran: plan order
 
 
-def test_on_a_cpu_a_compilation_ahead_takes_a_slot_in_plan_order(tmp_path, monkeypatch):
-    """Two slots, fig 3: PPO starts, then DDPG + LEP1 (before noise in plan order, waiting for LEP1)
-    compiles in the second slot, and the noise unit starts only once that compilation is done."""
+def test_on_a_cpu_programs_compile_one_at_a_time_in_plan_order(tmp_path, monkeypatch):
+    """Two units side by side on a CPU, fig 3: PPO's programs compile first, then (ahead of LEP1)
+    DDPG + LEP1's, which come before the noise unit in plan order, then the noise unit's; never two
+    at once, and the main thread waits without spinning."""
     import threading
     import types
 
-    events, lock = [], threading.Lock()
+    events, lock, running = [], threading.Lock(), []
 
     def note(what):
         with lock:
@@ -348,23 +349,29 @@ def test_on_a_cpu_a_compilation_ahead_takes_a_slot_in_plan_order(tmp_path, monke
             self.key = key
 
         def compile(self, compiler_options=None):
-            time.sleep(0.1 if self.key[-1] == "init" else 1.0)
-            note(("compiled",) + self.key)
+            with lock:
+                running.append(self.key)
+                assert len(running) == 1, f"{running} compile at once"
+            time.sleep(0.05 if self.key[-1] == "init" else 0.4)
+            with lock:
+                running.remove(self.key)
+            note(self.key)
             return lambda *a: None
 
     def fake_prepare(config, unit, units_root, shapes_only=False):
         specs = [((unit.name, p), lambda p=p: Lowered((unit.name, p))) for p in ("init", "chunk")]
         return types.SimpleNamespace(init=types.SimpleNamespace(n_devices=1), lower_specs=lambda: specs)
 
-    def fake_run(config, unit, units_root, **kw):
+    def fake_run(config, unit, units_root, registry=None, prepared=None, **kw):
+        for key, lower in (prepared.lower_specs() if prepared is not None else []):
+            registry.get(key, lower)
         note(("start", unit.name))
-        time.sleep(1.5 if unit.name == "fig3-ppo" else 0.1)
         records.write_json(Path(units_root) / unit.name / "record.json", {"unit": unit.name, "wall_s": 0.0})
         return {"wall_s": 0.0}
 
     looks, is_done = [0], campaign.records.is_done
 
-    def counted_is_done(*a):  # the main thread waits on the programs compiling, it does not spin
+    def counted_is_done(*a):
         looks[0] += 1
         return is_done(*a)
 
@@ -372,9 +379,8 @@ def test_on_a_cpu_a_compilation_ahead_takes_a_slot_in_plan_order(tmp_path, monke
     monkeypatch.setattr(campaign.U, "run", fake_run)
     monkeypatch.setattr(campaign.records, "is_done", counted_is_done)
     out = campaign.run(tmp_path, TINY3, verbose=False, parallel=2)
-    assert looks[0] < 400, f"{looks[0]} looks at the units' records in a few seconds"
     assert out["done"] and out["ran"] == [u.name for u in campaign.plan(TINY3)]
-    at = {e: i for i, e in enumerate(events)}
-    compiled = max(at[("compiled", "fig3-lep1_ddpg", p)] for p in ("init", "chunk"))
-    assert at[("start", "fig3-ppo")] < compiled < at[("start", "fig3-noise")] < at[("start", "fig3-lep1")]
-    assert sum(e[0] == "compiled" and e[1] == "fig3-lep1_ddpg" for e in events) == 2  # compiled once
+    compiled = [e for e in events if e[0] != "start"]
+    assert compiled == [(n, p) for n in ("fig3-ppo", "fig3-lep1_ddpg", "fig3-noise") for p in ("init", "chunk")]
+    assert events.index(("start", "fig3-lep1_ddpg")) > events.index(("fig3-lep1_ddpg", "chunk"))
+    assert looks[0] < 400, f"{looks[0]} looks at the units' records in a few seconds"

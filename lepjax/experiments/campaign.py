@@ -330,13 +330,13 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     Path(results).mkdir(parents=True, exist_ok=True)
     _note_config(results, config)
     opts = CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None
-    registry = Registry(opts, workers=max(COMPILE_WORKERS, parallel), progress=progress)  # a compiler per unit
-    # On a CPU the units' compilations and trainings share its cores: a compilation ahead then takes one
-    # of the ``parallel`` slots, given in plan order (the pipeline's chain first), instead of slowing
-    # the units that run (BENCHMARKS.md "The main command"). On a GPU the host compiles beside it.
-    slot_compiles = parallel > 1 and jax.default_backend() == "cpu"
+    # On a CPU the units' compilations and trainings share its cores: programs compile one at a time,
+    # those of the units starting first (in plan order: the pipeline's chain first), then those compiled
+    # ahead (``Registry(serial=True)``; BENCHMARKS.md "The main command"). On a GPU the host compiles
+    # beside it, a compiler per unit.
+    serial = parallel > 1 and jax.default_backend() == "cpu"
+    registry = Registry(opts, workers=max(COMPILE_WORKERS, parallel), progress=progress, serial=serial)
     prepared, lock, stop = {}, threading.Lock(), threading.Event()
-    compiling = {}  # slot_compiles: unit name -> Futures of its programs compiling ahead in a slot
     ran, skipped, failed, errors = [], [], [], []
     wanted = units if only is None else sorted((u for u in units if u.name in set(only)),
                                                key=lambda u: list(only).index(u.name))  # in the order asked
@@ -353,60 +353,71 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     def left():
         return None if budget_s is None else budget_s - (time.time() - t_start)
 
+    def free_train_units():
+        live = claims.active(claims_dir)
+        return [u for u in wanted if u.kind == "train" and u.name not in prepared and u.name not in live
+                and not records.is_done(units_root, u.name)]
+
+    def queue(u, ahead: bool) -> bool:
+        """Set up ``u`` (untrained LEPs of the right sizes stand in for LEPs still to come) and queue its
+        programs; False if it cannot be set up yet (it is set up again when it runs, where the error
+        surfaces)."""
+        try:
+            prepared[u.name] = U.prepare_train(config, u, units_root, shapes_only=not ready(u))
+        except Exception:  # noqa: BLE001
+            return False
+        if prepared[u.name].init.n_devices == 1:
+            registry.precompile(prepared[u.name].lower_specs(), ahead=ahead)
+        return True
+
     def prepare_ahead(n: int = max(AHEAD, parallel)):
         """Set up and compile, in the background, the next ``n`` train units that no one holds: ready
         ones first, then LEP units whose LEPs are still to come (their shapes are known: ``shapes_only``)."""
         with lock:
-            live = claims.active(claims_dir)
-            free = [u for u in wanted if u.kind == "train" and u.name not in prepared and u.name not in live
-                    and not records.is_done(units_root, u.name)]
+            free = free_train_units()
             ahead = [u for u in free if ready(u)] + [u for u in free if not ready(u) and u.program == "lep"]
             for u in ahead[:max(0, n - sum(1 for p in prepared.values() if p is not None))]:
-                try:
-                    prepared[u.name] = U.prepare_train(config, u, units_root, shapes_only=not ready(u))
-                except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
+                if not queue(u, ahead=True):
                     return
-                if prepared[u.name].init.n_devices == 1:
-                    registry.precompile(prepared[u.name].lower_specs(), ahead=True)
 
-    def compiles_first(u) -> bool:
-        """slot_compiles: whether ``u`` is an LEP train unit still waiting for its inputs, not compiled."""
-        return (u.kind == "train" and u.program == "lep" and u.name not in compiling and not ready(u)
-                and not records.is_done(units_root, u.name) and u.name not in claims.active(claims_dir))
+    def queue_waiting_before(u):
+        """serial: queue the programs of the LEP train units before ``u`` in plan order that wait for
+        their inputs, so they compile before ``u``'s (the pipeline's chain first)."""
+        with lock:
+            for x in free_train_units():
+                if x is u or wanted.index(x) > wanted.index(u):
+                    break
+                if x.program == "lep" and not ready(x):
+                    queue(x, ahead=False)
 
-    def compile_in_slot(u) -> None:
-        """slot_compiles: set up ``u`` (untrained LEPs stand in for its inputs) and compile its programs
-        now, in a slot of their own."""
-        compiling[u.name] = []  # tried once
-        try:
-            tp = U.prepare_train(config, u, units_root, shapes_only=True)
-        except Exception:  # noqa: BLE001  (prepared again when it runs, where the error surfaces)
-            return
+    def set_up(u, tolerant: bool = False):
+        """Train unit ``u``'s ``TrainProgram``, its programs queued for compilation. ``tolerant``: None
+        if it cannot be set up (``run_unit`` then tries again, where the error is recorded)."""
+        with lock:
+            tp = prepared.get(u.name)
+        if tp is None or u.program == "lep":  # the real LEPs now (the programs compiled ahead serve)
+            try:
+                tp = U.prepare_train(config, u, units_root)
+            except Exception:  # noqa: BLE001
+                if tolerant:
+                    return None
+                raise
         if tp.init.n_devices == 1:
-            with lock:
-                prepared[u.name] = tp
-            compiling[u.name] = registry.precompile(tp.lower_specs())
+            registry.precompile(tp.lower_specs())
+        return tp
 
-    def compiles_in_slots() -> int:
-        for name in [n for n, futs in compiling.items() if all(f.done() for f in futs)]:
-            compiling[name] = []  # done: keeps its name, so it is not compiled again
-        return sum(1 for futs in compiling.values() if futs)
-
-    def run_unit(u, held):
-        """One claimed unit from start to finish; returns its record (raises what it raised)."""
+    def run_unit(u, held, tp=None):
+        """One claimed unit from start to finish (``tp``: its TrainProgram, set up already); returns its
+        record (raises what it raised)."""
         with held:
             if records.is_done(units_root, u.name):  # finished while we looked
                 return None
             records.clean_unit(units_root, u.name)
             say(f"[campaign] {u.name}: {u.kind}:{u.program}, {len(u.lanes)} lanes (est. {u.est_s / 60:.1f} H100 min)")
             try:
-                with lock:
-                    tp = prepared.get(u.name)
-                if u.kind == "train" and (tp is None or u.program == "lep"):  # the real LEPs now (same programs)
-                    tp = U.prepare_train(config, u, units_root)
-                if tp is not None and tp.init.n_devices == 1:
-                    registry.precompile(tp.lower_specs())
-                if not slot_compiles:
+                if u.kind == "train" and tp is None:
+                    tp = set_up(u)
+                if not serial:  # (serial: the main thread queues them, in order)
                     prepare_ahead()
                 return U.run(config, u, units_root, sources=[by_name[d] for d in u.deps if by_name[d].kind == "train"],
                              registry=registry, progress=progress, prepared=tp, verbose=False, worker=worker,
@@ -439,18 +450,12 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
             started = False
             todo = [u for u in wanted if ready(u) and u.name not in failed and u.name not in ran
                     and u.name not in inflight]
-            while todo and len(inflight) + (compiles_in_slots() if slot_compiles else 0) < parallel and (
-                    max_units is None or len(ran) + len(inflight) < max_units):
+            while todo and len(inflight) < parallel and (max_units is None or len(ran) + len(inflight) < max_units):
                 fits = [x for x in todo if left() is None or x.est_s <= left()]
                 skipped += [x.name for x in todo if x not in fits]
                 if not fits:
                     break
                 u = fits[0]
-                if slot_compiles:  # a train unit before it in plan order, waiting for inputs: compile that first
-                    early = next((x for x in wanted[:wanted.index(u)] if compiles_first(x)), None)
-                    if early is not None:
-                        compile_in_slot(early)
-                        continue
                 todo.remove(u)
                 held = claims.claim(claims_dir, u.name, worker)
                 if held is None:  # another worker runs it
@@ -460,14 +465,19 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                 if parallel == 1:  # here, one by one
                     finish(u, _started(lambda u=u, held=held: run_unit(u, held)))
                     break
-                inflight[u.name] = (u, held, _started(lambda u=u, held=held: run_unit(u, held), f"lepjax-unit-{u.name}"))
+                tp = None
+                if serial and u.kind == "train":  # its programs and those before it, queued in plan order
+                    queue_waiting_before(u)
+                    tp = set_up(u, tolerant=True)
+                inflight[u.name] = (u, held, _started(lambda u=u, held=held, tp=tp: run_unit(u, held, tp),
+                                                      f"lepjax-unit-{u.name}"))
+            if serial and started:
+                prepare_ahead()
             if not inflight:
                 if started:  # one by one: look for the next ready unit
                     continue
-                if not (slot_compiles and todo and compiles_in_slots()):
-                    break
-            wait([f for _, _, f in inflight.values()] + [f for fs in compiling.values() for f in fs if not f.done()],
-                 timeout=SIGNAL_POLL_S, return_when=FIRST_COMPLETED)
+                break
+            wait([f for _, _, f in inflight.values()], timeout=SIGNAL_POLL_S, return_when=FIRST_COMPLETED)
             for name in [n for n, (_, _, f) in inflight.items() if f.done()]:
                 u, _, fut = inflight.pop(name)
                 finish(u, fut)

@@ -28,10 +28,16 @@ to ~1e-6."""
 class Registry:
     """key -> compiled program (or a Future while it compiles in the background)."""
 
-    def __init__(self, compiler_options=None, workers: int = COMPILE_WORKERS, progress=None):
+    def __init__(self, compiler_options=None, workers: int = COMPILE_WORKERS, progress=None, serial: bool = False):
         self.options = dict(compiler_options or {})
         self.progress = progress  # a lepjax.runtime.progress.Progress, or None (silent)
-        self.workers = workers
+        self.workers = 1 if serial else workers
+        # serial: one program at a time, traced and compiled in the order asked. Measured on this repo's
+        # 2-core CPU (BENCHMARKS.md "The main command"): XLA:CPU compiles a program on about 1.2 cores and
+        # tracing holds the GIL, so two programs compiled together both finish late (the quick PPO and
+        # DDPG + LEP train chunks: 94 and 85 s alone, 177 s for both together); one by one, the first
+        # one needed is ready in about half the time.
+        self.serial = serial
         self._programs = {}
         self._lock = threading.RLock()  # (a Future's callbacks run where it is set, under this lock)
         self._urgent = threading.Condition(self._lock)  # notified when an urgent program is ready
@@ -112,6 +118,27 @@ class Registry:
                 with self._lock:
                     if not fut.done():
                         fut.set_exception(e)
+
+        def lower_and_compile(key, fut, lower):
+            if self._cancelled.is_set() or fut.done():
+                return
+            t0 = time.perf_counter()
+            try:
+                lowered = lower()
+            except BaseException as e:  # noqa: BLE001
+                with self._lock:
+                    if not fut.done():
+                        fut.set_exception(e)
+                return
+            compile_one(key, fut, lowered, time.perf_counter() - t0)
+
+        if self.serial and not ahead:  # queued now, in this order, behind what was asked before
+            for key, fut, lower in todo:
+                try:
+                    pool.submit(lower_and_compile, key, fut, lower)
+                except RuntimeError:  # cancelled
+                    break
+            return waiting + [fut for _, fut, _ in todo]
 
         def trace_all():
             if ahead:
