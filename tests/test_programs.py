@@ -53,3 +53,33 @@ def test_programs_compiled_ahead_wait_for_the_ones_needed_now():
     threading.Timer(0.5, gate.set).start()
     assert float(reg.get("next", None)(jnp.ones(2))[0]) == 4.0
     assert traced == ["later", "now", "next"]  # "next" waited for "now" although a compiler was free
+
+
+def test_a_serial_registry_traces_and_compiles_one_program_at_a_time_in_the_order_asked():
+    reg = Registry(workers=4, serial=True)
+    busy, seen, lock = [], [], threading.Lock()
+
+    def lower(name, k):
+        def f():
+            with lock:
+                busy.append(name)
+                assert len(busy) == 1, busy
+            seen.append(name)
+            out = jax.jit(lambda x: x * k).lower(jnp.zeros(2))
+            with lock:
+                busy.remove(name)
+            return out
+        return f
+
+    def broken():
+        raise RuntimeError("bad program")
+
+    reg.precompile([("a", lower("a", 2.0)), ("b", lower("b", 3.0))])
+    reg.precompile([("bad", broken), ("c", lower("c", 4.0))])
+    assert float(reg.get("c", None)(jnp.ones(2))[0]) == 4.0 and seen == ["a", "b", "c"]
+    assert float(reg.get("a", None)(jnp.ones(2))[0]) == 2.0
+    try:  # a program that failed in the background is tried again where it is needed, and fails there
+        reg.get("bad", broken)
+        raise AssertionError("expected the error")
+    except RuntimeError as e:
+        assert "bad program" in str(e)

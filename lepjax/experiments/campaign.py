@@ -465,12 +465,17 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                 if parallel == 1:  # here, one by one
                     finish(u, _started(lambda u=u, held=held: run_unit(u, held)))
                     break
-                tp = None
-                if serial and u.kind == "train":  # its programs and those before it, queued in plan order
-                    queue_waiting_before(u)
-                    tp = set_up(u, tolerant=True)
-                inflight[u.name] = (u, held, _started(lambda u=u, held=held, tp=tp: run_unit(u, held, tp),
-                                                      f"lepjax-unit-{u.name}"))
+                try:
+                    tp = None
+                    if serial and u.kind == "train":  # its programs and those before it, queued in plan order
+                        queue_waiting_before(u)
+                        tp = set_up(u, tolerant=True)
+                    inflight[u.name] = (u, held, _started(lambda u=u, held=held, tp=tp: run_unit(u, held, tp),
+                                                          f"lepjax-unit-{u.name}"))
+                except BaseException:  # Ctrl-C before it is in ``inflight``: its claim is freed here
+                    if u.name not in inflight:
+                        held.release()
+                    raise
             if serial and started:
                 prepare_ahead()
             if not inflight:

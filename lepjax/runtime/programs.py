@@ -78,17 +78,14 @@ class Registry:
     def has(self, key) -> bool:
         return key in self._programs
 
-    def precompile(self, specs, ahead: bool = False) -> list:
+    def precompile(self, specs, ahead: bool = False) -> None:
         """Trace and compile ``specs`` = [(key, lower)] in the background, in order (keys already
         known are skipped). ``ahead``: programs needed later, which start compiling only once no
-        other precompiled program waits (a program needed now is not queued behind them). Returns
-        the Futures of the programs still compiling (those of ``specs`` that were compiling already
-        included)."""
+        other precompiled program waits (a program needed now is not queued behind them)."""
         todo = []
         with self._lock:
             if self._cancelled.is_set():
-                return []
-            waiting = [v for k, _ in specs if isinstance(v := self._programs.get(k), concurrent.futures.Future)]
+                return
             for key, lower in specs:
                 if key not in self._programs:
                     fut = concurrent.futures.Future()
@@ -98,7 +95,7 @@ class Registry:
                         self._n_urgent += 1
                         fut.add_done_callback(self._urgent_done)
         if not todo:
-            return waiting
+            return
         if self.progress is not None:
             for i, (key, fut, _) in enumerate(todo):
                 self.progress.track(_name(key), fut, left=len(todo) - 1 - i)
@@ -107,61 +104,63 @@ class Registry:
                 self._pool = concurrent.futures.ThreadPoolExecutor(max(1, self.workers), thread_name_prefix="lepjax-compile")
             pool = self._pool
 
+        def fail(fut, e):
+            with self._lock:
+                if not fut.done():  # not cancelled meanwhile
+                    fut.set_exception(e)
+
         def compile_one(key, fut, lowered, t_trace):
             try:
                 value = self._compile(key, lowered)
                 self.compile_s[key] += t_trace
                 with self._lock:
-                    if not fut.done():  # not cancelled meanwhile
+                    if not fut.done():
                         fut.set_result(value)
             except BaseException as e:  # noqa: BLE001
-                with self._lock:
-                    if not fut.done():
-                        fut.set_exception(e)
+                fail(fut, e)
 
-        def lower_and_compile(key, fut, lower):
-            if self._cancelled.is_set() or fut.done():
-                return
+        def trace(lower):
+            """(lowered or the exception it raised, seconds)"""
             t0 = time.perf_counter()
             try:
-                lowered = lower()
+                return lower(), time.perf_counter() - t0
             except BaseException as e:  # noqa: BLE001
-                with self._lock:
-                    if not fut.done():
-                        fut.set_exception(e)
+                return e, 0.0
+
+        def trace_and_compile(key, fut, lower):  # serial: in the one worker
+            if self._cancelled.is_set() or fut.done():
                 return
-            compile_one(key, fut, lowered, time.perf_counter() - t0)
+            lowered, t_trace = trace(lower)
+            if isinstance(lowered, BaseException):
+                fail(fut, lowered)
+            else:
+                compile_one(key, fut, lowered, t_trace)
 
         if self.serial and not ahead:  # queued now, in this order, behind what was asked before
             for key, fut, lower in todo:
                 try:
-                    pool.submit(lower_and_compile, key, fut, lower)
+                    pool.submit(trace_and_compile, key, fut, lower)
                 except RuntimeError:  # cancelled
                     break
-            return waiting + [fut for _, fut, _ in todo]
+            return
 
-        def trace_all():
+        def trace_all():  # traced here, compiled by the workers
             if ahead:
                 with self._lock:
                     self._urgent.wait_for(lambda: self._n_urgent == 0 or self._cancelled.is_set())
             for key, fut, lower in todo:
                 if self._cancelled.is_set():
                     break
-                t0 = time.perf_counter()
-                try:
-                    lowered = lower()
-                except BaseException as e:  # noqa: BLE001
-                    with self._lock:
-                        if not fut.done():
-                            fut.set_exception(e)
+                lowered, t_trace = trace(lower)
+                if isinstance(lowered, BaseException):
+                    fail(fut, lowered)
                     continue
                 try:
-                    pool.submit(compile_one, key, fut, lowered, time.perf_counter() - t0)
+                    pool.submit(compile_one, key, fut, lowered, t_trace)
                 except RuntimeError:  # cancelled while this one traced
                     break
 
         threading.Thread(target=trace_all, name="lepjax-trace", daemon=True).start()
-        return waiting + [fut for _, fut, _ in todo]
 
     def _urgent_done(self, _fut) -> None:
         with self._lock:

@@ -1,0 +1,86 @@
+"""How long a campaign's train programs take to trace and compile, alone and two at a time (CPU).
+
+Cold: a fresh persistent cache each call (``LEPJAX_CACHE_DIR`` pointing at an empty folder, or unset).
+``--units`` names units of the campaign (default: the main command's, ``quick`` fig 3); each one's
+``init`` and ``train chunk`` programs (``units.prepare_train(...).lower_specs()``; an LEP unit with
+untrained LEPs of the right sizes) are traced and compiled one after another, and with ``--together``
+the train chunks of the named units are traced and compiled in threads at once, as two compilers
+of one campaign would. Prints wall and CPU seconds (CPU > wall: XLA:CPU compiles on several threads).
+
+    LEPJAX_CACHE_DIR=$(mktemp -d) python experiments/bench/bench_compile.py
+    LEPJAX_CACHE_DIR=$(mktemp -d) python experiments/bench/bench_compile.py --together --units fig3-ppo fig3-noise
+Measured (2-core CPU, 2026-12-15, BENCHMARKS.md "The main command"): alone, PPO chunk trace 31.4 s +
+compile 62.6 s (75.6 s CPU), DDPG + LEP1 24 + 62 s, noise 22 + 59 s; together, PPO and noise chunks
+both done at 144 s.
+"""
+import argparse
+import json
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import lepjax  # noqa: F401  (XLA flags before jax is used)
+from lepjax.experiments import campaign, configs
+from lepjax.experiments import units as U
+
+
+def programs(config, names, root):
+    """[(unit, key, lower)] of the named train units."""
+    by = {u.name: u for u in campaign.plan(config)}
+    bad = [n for n in names if n not in by or by[n].kind != "train"]
+    if bad:
+        sys.exit(f"bench_compile: --units {' '.join(bad)}: not a train unit of this campaign; one of "
+                 f"{[n for n, u in by.items() if u.kind == 'train']}")
+    out = []
+    for n in names:
+        tp = U.prepare_train(config, by[n], root, shapes_only=by[n].program == "lep")
+        out += [(n, key[-1], lower) for key, lower in tp.lower_specs()]
+    return out
+
+
+def timed(lower) -> dict:
+    t0, c0 = time.perf_counter(), time.process_time()
+    lowered = lower()
+    t1, c1 = time.perf_counter(), time.process_time()
+    lowered.compile()
+    t2, c2 = time.perf_counter(), time.process_time()
+    return {"trace_s": t1 - t0, "trace_cpu_s": c1 - c0, "compile_s": t2 - t1, "compile_cpu_s": c2 - c1}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--preset", default="quick", choices=("tiny", "quick"), help="the campaign's preset (default quick)")
+    ap.add_argument("--figures", nargs="+", default=["fig3"], help="its figures (default fig3)")
+    ap.add_argument("--units", nargs="+", default=["fig3-ppo", "fig3-lep1_ddpg", "fig3-noise"], help="train units")
+    ap.add_argument("--together", action="store_true", help="the units' train chunks in threads at once")
+    ap.add_argument("--json", type=Path, help="also write the rows here")
+    args = ap.parse_args(argv)
+    config = configs.preset(args.preset, figures=tuple(args.figures))
+    rows = []
+    with tempfile.TemporaryDirectory() as root:
+        progs = programs(config, args.units, Path(root))
+        if not args.together:
+            for unit, name, lower in progs:
+                rows.append({"unit": unit, "program": name, **timed(lower)})
+                print(json.dumps(rows[-1]), flush=True)
+        else:
+            t0 = time.perf_counter()
+
+            def one(unit, name, lower):
+                r = {"unit": unit, "program": name, **timed(lower), "done_at_s": time.perf_counter() - t0}
+                rows.append(r)
+                print(json.dumps(r), flush=True)
+
+            threads = [threading.Thread(target=one, args=p) for p in progs if p[1] == "train chunk"]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
