@@ -83,3 +83,14 @@ def test_a_serial_registry_traces_and_compiles_one_program_at_a_time_in_the_orde
         raise AssertionError("expected the error")
     except RuntimeError as e:
         assert "bad program" in str(e)
+
+
+def test_a_serial_registry_reports_a_program_when_it_starts_compiling_not_while_it_waits():
+    out = io.StringIO()
+    reg = Registry(serial=True, progress=Progress(stream=out, heartbeat_s=1000))
+    reg.precompile([("a", _lower(2.0)), ("b", _lower(3.0))])
+    reg.get("b", None)
+    reg.progress.close()
+    lines = [ln for ln in out.getvalue().splitlines() if ln.startswith("compil")]
+    assert [ln.split(" in ")[0] for ln in lines] == ["compiling a (1 more after it)", "compiled a", "compiling b",
+                                                     "compiled b"], lines

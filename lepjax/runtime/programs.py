@@ -38,6 +38,7 @@ class Registry:
         # DDPG + LEP train chunks: 94 and 85 s alone, 177 s for both together); one by one, the first
         # one needed is ready in about half the time.
         self.serial = serial
+        self._queued = 0  # serial: programs waiting for the worker
         self._programs = {}
         self._lock = threading.RLock()  # (a Future's callbacks run where it is set, under this lock)
         self._urgent = threading.Condition(self._lock)  # notified when an urgent program is ready
@@ -96,7 +97,8 @@ class Registry:
                         fut.add_done_callback(self._urgent_done)
         if not todo:
             return
-        if self.progress is not None:
+        queued = self.serial and not ahead  # reported when its compilation starts, not now
+        if self.progress is not None and not queued:
             for i, (key, fut, _) in enumerate(todo):
                 self.progress.track(_name(key), fut, left=len(todo) - 1 - i)
         with self._lock:
@@ -128,15 +130,22 @@ class Registry:
                 return e, 0.0
 
         def trace_and_compile(key, fut, lower):  # serial: in the one worker
+            with self._lock:
+                self._queued -= 1
+                left = self._queued
             if self._cancelled.is_set() or fut.done():
                 return
+            if self.progress is not None:
+                self.progress.track(_name(key), fut, left=left)
             lowered, t_trace = trace(lower)
             if isinstance(lowered, BaseException):
                 fail(fut, lowered)
             else:
                 compile_one(key, fut, lowered, t_trace)
 
-        if self.serial and not ahead:  # queued now, in this order, behind what was asked before
+        if queued:  # in this order, behind what was asked before
+            with self._lock:
+                self._queued += len(todo)
             for key, fut, lower in todo:
                 try:
                     pool.submit(trace_and_compile, key, fut, lower)
