@@ -1,5 +1,8 @@
 """lepjax render: MuJoCo's offscreen renderer (EGL / OSMesa, headless) draws an MJX rollout; the GIF and
-the MP4 decode and their frames are not blank. Skips, with the reason, only where no GL context can be made."""
+the MP4 decode and their frames are not blank. Without a GL context they fail, unless LEPJAX_TEST_NO_GL=1
+(then they skip, with the reason)."""
+import os
+
 import numpy as np
 import pytest
 
@@ -8,12 +11,20 @@ from lepjax.errors import UserError
 from lepjax.envs import kuka_constants as C
 
 
+def _no_gl(message: str):
+    """No OpenGL context here: a failure (CI must render), unless LEPJAX_TEST_NO_GL=1 says this machine
+    has no EGL / OSMesa on purpose."""
+    if os.environ.get("LEPJAX_TEST_NO_GL") == "1":
+        pytest.skip(message)
+    pytest.fail(f"{message} (set LEPJAX_TEST_NO_GL=1 to skip the render tests on a machine without GL)")
+
+
 def _frames_or_skip(traj, **kw):
     try:
         return render.render_frames(traj, **kw)
     except UserError as e:
         if "no OpenGL context" in str(e):
-            pytest.skip(str(e))
+            _no_gl(str(e))
         raise
 
 
@@ -55,7 +66,7 @@ def test_render_command_writes_a_gif_and_an_mp4_that_decode(tmp_path, capsys):
         raise
     err = capsys.readouterr().err
     if code == 2 and "no OpenGL context" in err:
-        pytest.skip(err.strip())
+        _no_gl(err.strip())
     assert code == 0, err
     frames = iio.imread(gif)
     assert frames.shape == (5, 120, 160, 3)  # steps 0, 3, 6, 9, 12
@@ -90,7 +101,7 @@ def test_render_an_lep_sample_and_a_trained_policy(tmp_path, capsys):
     code = cli.main(["render", "--task", "reach", "--lep", str(lep_file), *args, "--out", str(tmp_path / "lep.gif")])
     err = capsys.readouterr().err
     if code == 2 and "no OpenGL context" in err:
-        pytest.skip(err.strip())
+        _no_gl(err.strip())
     assert code == 0, err
     _not_blank(_decoded(tmp_path / "lep.gif"))
     run = tmp_path / "train"
