@@ -30,14 +30,16 @@ def _call(mode, results, out, gpu_dir, call_s, budget="900", **env_extra):
 
 def test_start_collect_unpack_complete_the_campaign_here(tmp_path):
     results, gpu = tmp_path / "results", tmp_path / "gpu"
-    first = _call("start", results, tmp_path / "out1", gpu, call_s=0)  # returns while the worker trains
-    assert "worker started" in first
+    first = _call("start", results, tmp_path / "out1", gpu, call_s=0,  # returns while the worker trains
+                  PROBE="echo probe ran; echo $((6 * 7))")  # a command beside the worker
+    assert "worker started" in first and "probe started" in first
     second = _call("collect", results, tmp_path / "out2", gpu, call_s=1100)
     assert "worker finished" in second, second[-2000:]
     archives = sorted(p.name for p in tmp_path.glob("out*/*.tar.gz"))
     units = [u.name for u in campaign.plan(TINY3)]
     assert archives == sorted(f"{u}.tar.gz" for u in units)  # each unit sent once, in one call or the other
     assert len(list(tmp_path.glob("out*/campaign.json"))) == 1  # the configs it ran, sent once
+    assert (tmp_path / "out2" / "probe.log").read_text() == "probe ran\n42\n"  # its output, with every call
     assert campaign.status(results, TINY3)[0]["state"] != "done"  # nothing lands here before the unpack
     for out in ("out1", "out2"):
         log = subprocess.run(["bash", str(DEVICE / "unpack_units.sh"), str(tmp_path / out), str(results)],

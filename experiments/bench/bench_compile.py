@@ -1,20 +1,23 @@
-"""How long a campaign's train programs take to trace and compile, alone and two at a time (CPU).
+"""How long a campaign's train programs take to trace and compile, alone and two at a time (CPU or GPU).
 
 Cold: a fresh persistent cache each call (``LEPJAX_CACHE_DIR`` pointing at an empty folder, or unset).
 ``--units`` names units of the campaign (default: the main command's, ``quick`` fig 3); each one's
 ``init`` and ``train chunk`` programs (``units.prepare_train(...).lower_specs()``; an LEP unit with
 untrained LEPs of the right sizes) are traced and compiled one after another, and with ``--together``
 the train chunks of the named units are traced and compiled in threads at once, as two compilers
-of one campaign would. Prints wall and CPU seconds (CPU > wall: XLA:CPU compiles on several threads).
+of one campaign would. Prints wall and CPU seconds (CPU > wall: XLA:CPU compiles on several threads),
+after a line naming the backend, the device and ``XLA_FLAGS`` (on a GPU: which compiler flags were timed).
 
     LEPJAX_CACHE_DIR=$(mktemp -d) python experiments/bench/bench_compile.py
     LEPJAX_CACHE_DIR=$(mktemp -d) python experiments/bench/bench_compile.py --together --units fig3-ppo fig3-noise
+    XLA_FLAGS=--xla_gpu_autotune_level=0 LEPJAX_CACHE_DIR=$(mktemp -d) python experiments/bench/bench_compile.py --preset paper --units noise.0
 Measured (2-core CPU, 2026-12-15, BENCHMARKS.md "The main command"): alone, PPO chunk trace 31.4 s +
 compile 62.6 s (75.6 s CPU), DDPG + LEP1 24 + 62 s, noise 22 + 59 s; together, PPO and noise chunks
 both done at 144 s.
 """
 import argparse
 import json
+import os
 import sys
 import tempfile
 import threading
@@ -22,6 +25,7 @@ import time
 from pathlib import Path
 
 import lepjax  # noqa: F401  (XLA flags before jax is used)
+import jax
 from lepjax.experiments import campaign, configs
 from lepjax.experiments import units as U
 
@@ -51,13 +55,16 @@ def timed(lower) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--preset", default="quick", choices=("tiny", "quick"), help="the campaign's preset (default quick)")
-    ap.add_argument("--figures", nargs="+", default=["fig3"], help="its figures (default fig3)")
+    ap.add_argument("--preset", default="quick", choices=tuple(configs.PRESETS), help="the campaign's preset (default quick)")
+    ap.add_argument("--figures", nargs="+", help="its figures (default: fig3 for quick, else the preset's)")
     ap.add_argument("--units", nargs="+", default=["fig3-ppo", "fig3-lep1_ddpg", "fig3-noise"], help="train units")
     ap.add_argument("--together", action="store_true", help="the units' train chunks in threads at once")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     args = ap.parse_args(argv)
-    config = configs.preset(args.preset, figures=tuple(args.figures))
+    figures = args.figures or (["fig3"] if args.preset == "quick" else None)
+    config = configs.preset(args.preset, **({} if figures is None else {"figures": tuple(figures)}))
+    print(json.dumps({"backend": jax.default_backend(), "device": jax.devices()[0].device_kind,
+                      "XLA_FLAGS": os.environ.get("XLA_FLAGS", "")}), flush=True)
     rows = []
     with tempfile.TemporaryDirectory() as root:
         progs = programs(config, args.units, Path(root))

@@ -22,12 +22,14 @@
 # Environment: CALL_S (seconds a call polls, default 560), GPU_DIR (the worker's folder, default
 # runs/gpu), GPU_CACHE (the carried cache parts, default .gpu_cache), SET (CampaignConfig overrides for --set, e.g. "figures=fig3"),
 # ONLY (start: the units to run, in this order, e.g. "noise.0 noise.1 lep1_ddpg": those whose programs the
-# carried cache holds first, while the others compile ahead), LEPJAX_CACHE_DIR (default
-# .jax_cache). tests/test_device_scripts.py runs start / collect / unpack on the CPU with the tiny preset.
+# carried cache holds first, while the others compile ahead), PROBE (start: a shell command run detached beside
+# the worker, e.g. a bench_compile.py timing; its output comes back as $OUT/probe.log with every call),
+# LEPJAX_CACHE_DIR (default .jax_cache). tests/test_device_scripts.py runs start / collect / unpack on the CPU with the tiny preset.
 MODE=${1:?start, collect or cache}; RESULTS=${2:?results folder}; PRESET=${3:-paper}; BUDGET=${4:-1500}
 CALL_S=${CALL_S:-560}; GPU_DIR=${GPU_DIR:-runs/gpu}; GPU_CACHE=${GPU_CACHE:-.gpu_cache}; OUT=${OUT:?the folder whose files come back}
 T0=$(date +%s)
 WORK=$GPU_DIR/$(basename "$RESULTS"); LOG=$GPU_DIR/worker.log; SENT=$GPU_DIR/sent.txt; PID=$GPU_DIR/worker.pid
+PROBE_LOG=$GPU_DIR/probe.log
 SET_ARGS=(); [ -n "$SET" ] && SET_ARGS=(--set $SET)
 ONLY_ARGS=(); [ -n "$ONLY" ] && ONLY_ARGS=(--only $ONLY)
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false LEPJAX_CACHE_DIR=${LEPJAX_CACHE_DIR:-$PWD/.jax_cache}
@@ -48,6 +50,10 @@ if [ "$MODE" = start ]; then
     > "$LOG" 2>&1 < /dev/null &
   echo $! > "$PID"
   echo "worker started: pid $(cat "$PID"), budget $BUDGET s"
+  if [ -n "$PROBE" ]; then
+    setsid nohup bash -c "$PROBE" > "$PROBE_LOG" 2>&1 < /dev/null &
+    echo "probe started: pid $!"
+  fi
 fi
 if [ "$MODE" = cache ]; then
   [ -d "$LEPJAX_CACHE_DIR" ] || { echo "no compilation cache at $LEPJAX_CACHE_DIR"; exit 1; }
@@ -56,6 +62,7 @@ if [ "$MODE" = cache ]; then
   exit 0
 fi
 pack() {  # every finished unit not sent yet -> $OUT/<unit>.tar.gz (8 files at most per call)
+  [ -e "$PROBE_LOG" ] && cp "$PROBE_LOG" "$OUT/probe.log"  # the probe's output so far, with every call
   local n=$(ls "$OUT" 2>/dev/null | wc -l)
   if [ -e "$WORK/campaign.json" ] && ! grep -qx campaign.json "$SENT" && [ "$n" -lt 8 ]; then
     cp "$WORK/campaign.json" "$OUT/" && echo campaign.json >> "$SENT" && n=$((n + 1))  # the configs it ran
