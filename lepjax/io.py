@@ -180,8 +180,8 @@ def git_commit() -> str:
 
 
 def run_metadata(config: dict, with_time: bool = True) -> dict:
-    """Config plus everything needed to reproduce a run: versions, device, git commit, time (UTC; left
-    out with ``with_time=False`` for data files that should regenerate byte for byte)."""
+    """Config plus everything needed to reproduce a run: versions, device, git commit, and (left out with
+    ``with_time=False``, for data files that should regenerate byte for byte) the time (UTC) and XLA_FLAGS."""
     import jax
     import mujoco
 
@@ -198,4 +198,5 @@ def run_metadata(config: dict, with_time: bool = True) -> dict:
     }
     if with_time:
         meta["time_utc"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        meta["xla_flags"] = os.environ.get("XLA_FLAGS", "")  # compiler flags change speed (and bits), not the method
     return meta

@@ -118,3 +118,11 @@ def test_git_commit_is_read_once_per_process(monkeypatch):
     lio.git_commit.cache_clear()
     assert lio.git_commit() == "unknown"
     lio.git_commit.cache_clear()
+
+
+def test_run_metadata_names_the_compiler_flags_except_in_reproducible_files(monkeypatch):
+    monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_autotune_level=0")
+    meta = lio.run_metadata({"a": 1})
+    assert meta["xla_flags"] == "--xla_gpu_autotune_level=0" and meta["config"] == {"a": 1} and "time_utc" in meta
+    stable = lio.run_metadata({"a": 1}, with_time=False)
+    assert "xla_flags" not in stable and "time_utc" not in stable
