@@ -521,7 +521,10 @@ def test_ppo_vmap_equals_each_lane_alone(ppo_tiny):
     cfg, _, _, batched, lanes, _ = ppo_tiny
     assert batched.curve.shape == (3, cfg.n_evals)
     for i, alone in enumerate(lanes):
-        _assert_trees_close(_lane(batched, i), alone)
+        # A batched and a single GEMM round differently on some CPUs (XLA:CPU picks its kernels per shape),
+        # and 32 PPO gradient steps carry that drift to ~1e-5 in params of ~0.03 (seen: 1.3e-5); a lane mixed up
+        # with another, or a wrong hyperparameter, differs by far more than 1e-4.
+        _assert_trees_close(_lane(batched, i), alone, rtol=1e-3, atol=1e-4)
     assert len({float(b.curve[-1]) for b in lanes}) == 3
 
 

@@ -40,6 +40,7 @@ def test_start_collect_unpack_complete_the_campaign_here(tmp_path):
     assert archives == sorted(f"{u}.tar.gz" for u in units)  # each unit sent once, in one call or the other
     assert len(list(tmp_path.glob("out*/campaign.json"))) == 1  # the configs it ran, sent once
     assert (tmp_path / "out2" / "probe.log").read_text() == "probe ran\n42\n"  # its output, with every call
+    assert "[campaign]" in (tmp_path / "out2" / "worker.log").read_text()  # and the worker's
     assert campaign.status(results, TINY3)[0]["state"] != "done"  # nothing lands here before the unpack
     for out in ("out1", "out2"):
         log = subprocess.run(["bash", str(DEVICE / "unpack_units.sh"), str(tmp_path / out), str(results)],

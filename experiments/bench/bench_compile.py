@@ -5,7 +5,7 @@ Cold: a fresh persistent cache each call (``LEPJAX_CACHE_DIR`` pointing at an em
 ``init`` and ``train chunk`` programs (``units.prepare_train(...).lower_specs()``; an LEP unit with
 untrained LEPs of the right sizes) are traced and compiled one after another, and with ``--together``
 the train chunks of the named units are traced and compiled in threads at once, as two compilers
-of one campaign would. Prints wall and CPU seconds (CPU > wall: XLA:CPU compiles on several threads),
+of one campaign would; ``--run N`` then runs each unit's init and N train chunks, timing each. Prints wall and CPU seconds (CPU > wall: XLA:CPU compiles on several threads),
 after a line naming the backend, the device and ``XLA_FLAGS`` (on a GPU: which compiler flags were timed).
 
     LEPJAX_CACHE_DIR=$(mktemp -d) python experiments/bench/bench_compile.py
@@ -31,7 +31,7 @@ from lepjax.experiments import units as U
 
 
 def programs(config, names, root):
-    """[(unit, key, lower)] of the named train units."""
+    """[(unit, key, lower, TrainProgram)] of the named train units."""
     by = {u.name: u for u in campaign.plan(config)}
     bad = [n for n in names if n not in by or by[n].kind != "train"]
     if bad:
@@ -40,17 +40,35 @@ def programs(config, names, root):
     out = []
     for n in names:
         tp = U.prepare_train(config, by[n], root, shapes_only=by[n].program == "lep")
-        out += [(n, key[-1], lower) for key, lower in tp.lower_specs()]
+        out += [(n, key[-1], lower, tp) for key, lower in tp.lower_specs()]
     return out
 
 
-def timed(lower) -> dict:
+def timed(lower) -> tuple:
+    """(timings, the compiled program)."""
     t0, c0 = time.perf_counter(), time.process_time()
     lowered = lower()
     t1, c1 = time.perf_counter(), time.process_time()
-    lowered.compile()
+    compiled = lowered.compile()
     t2, c2 = time.perf_counter(), time.process_time()
-    return {"trace_s": t1 - t0, "trace_cpu_s": c1 - c0, "compile_s": t2 - t1, "compile_cpu_s": c2 - c1}
+    return {"trace_s": t1 - t0, "trace_cpu_s": c1 - c0, "compile_s": t2 - t1, "compile_cpu_s": c2 - c1}, compiled
+
+
+def run_chunks(unit, tp, init, chunk, n: int) -> list:
+    """Run the compiled ``init`` once and ``chunk`` ``n`` times on the unit's lanes: a row per call, in
+    seconds (the first chunk may include one-off setup; the later ones are the steady rate)."""
+    rows = []
+    t0 = time.perf_counter()
+    state = jax.block_until_ready(init(*tp.args))
+    rows.append({"unit": unit, "run": "init", "seconds": time.perf_counter() - t0})
+    print(json.dumps(rows[-1]), flush=True)
+    for i in range(n):
+        t0 = time.perf_counter()
+        state, metrics = chunk(state)  # (state, metrics), as trainer.train_chunk
+        jax.block_until_ready((state, metrics))
+        rows.append({"unit": unit, "run": f"chunk {i + 1} of {tp.n_chunks}", "seconds": time.perf_counter() - t0})
+        print(json.dumps(rows[-1]), flush=True)
+    return rows
 
 
 def main(argv=None):
@@ -59,8 +77,12 @@ def main(argv=None):
     ap.add_argument("--figures", nargs="+", help="its figures (default: fig3 for quick, else the preset's)")
     ap.add_argument("--units", nargs="+", default=["fig3-ppo", "fig3-lep1_ddpg", "fig3-noise"], help="train units")
     ap.add_argument("--together", action="store_true", help="the units' train chunks in threads at once")
+    ap.add_argument("--run", type=int, default=0, metavar="N",
+                    help="then run each unit's init and N train chunks, timing each (not with --together)")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     args = ap.parse_args(argv)
+    if args.run and args.together:
+        sys.exit("bench_compile: --run times programs one at a time; leave out --together")
     figures = args.figures or (["fig3"] if args.preset == "quick" else None)
     config = configs.preset(args.preset, **({} if figures is None else {"figures": tuple(figures)}))
     print(json.dumps({"backend": jax.default_backend(), "device": jax.devices()[0].device_kind,
@@ -69,14 +91,18 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as root:
         progs = programs(config, args.units, Path(root))
         if not args.together:
-            for unit, name, lower in progs:
-                rows.append({"unit": unit, "program": name, **timed(lower)})
+            compiled = {}
+            for unit, name, lower, tp in progs:
+                timing, compiled[unit, name] = timed(lower)
+                rows.append({"unit": unit, "program": name, **timing})
                 print(json.dumps(rows[-1]), flush=True)
+                if args.run and name == "train chunk":
+                    rows += run_chunks(unit, tp, compiled[unit, "init"], compiled[unit, name], args.run)
         else:
             t0 = time.perf_counter()
 
-            def one(unit, name, lower):
-                r = {"unit": unit, "program": name, **timed(lower), "done_at_s": time.perf_counter() - t0}
+            def one(unit, name, lower, _tp):
+                r = {"unit": unit, "program": name, **timed(lower)[0], "done_at_s": time.perf_counter() - t0}
                 rows.append(r)
                 print(json.dumps(r), flush=True)
 

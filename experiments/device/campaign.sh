@@ -23,7 +23,8 @@
 # runs/gpu), GPU_CACHE (the carried cache parts, default .gpu_cache), SET (CampaignConfig overrides for --set, e.g. "figures=fig3"),
 # ONLY (start: the units to run, in this order, e.g. "noise.0 noise.1 lep1_ddpg": those whose programs the
 # carried cache holds first, while the others compile ahead), PROBE (start: a shell command run detached beside
-# the worker, e.g. a bench_compile.py timing; its output comes back as $OUT/probe.log with every call),
+# the worker, e.g. a bench_compile.py timing; its output comes back as $OUT/probe.log with every call, as
+# the worker's does as $OUT/worker.log),
 # LEPJAX_CACHE_DIR (default .jax_cache). tests/test_device_scripts.py runs start / collect / unpack on the CPU with the tiny preset.
 MODE=${1:?start, collect or cache}; RESULTS=${2:?results folder}; PRESET=${3:-paper}; BUDGET=${4:-1500}
 CALL_S=${CALL_S:-560}; GPU_DIR=${GPU_DIR:-runs/gpu}; GPU_CACHE=${GPU_CACHE:-.gpu_cache}; OUT=${OUT:?the folder whose files come back}
@@ -62,7 +63,8 @@ if [ "$MODE" = cache ]; then
   exit 0
 fi
 pack() {  # every finished unit not sent yet -> $OUT/<unit>.tar.gz (8 files at most per call)
-  [ -e "$PROBE_LOG" ] && cp "$PROBE_LOG" "$OUT/probe.log"  # the probe's output so far, with every call
+  [ -e "$PROBE_LOG" ] && cp "$PROBE_LOG" "$OUT/probe.log"  # the probe's and the worker's output so far,
+  [ -e "$LOG" ] && grep -v -i warn "$LOG" | tail -c 4M > "$OUT/worker.log"  # with every call
   local n=$(ls "$OUT" 2>/dev/null | wc -l)
   if [ -e "$WORK/campaign.json" ] && ! grep -qx campaign.json "$SENT" && [ "$n" -lt 8 ]; then
     cp "$WORK/campaign.json" "$OUT/" && echo campaign.json >> "$SENT" && n=$((n + 1))  # the configs it ran
