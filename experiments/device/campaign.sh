@@ -20,12 +20,13 @@
 # with the next session's start (carry=[".whl", ".gpu_cache"]; 64 MiB in all), which restores it.
 #
 # Environment: CALL_S (seconds a call polls, default 560), GPU_DIR (the worker's folder, default
-# runs/gpu), GPU_CACHE (the carried cache parts, default .gpu_cache), SET (CampaignConfig overrides for --set, e.g. "figures=fig3"),
-# ONLY (start: the units to run, in this order, e.g. "noise.0 noise.1 lep1_ddpg": those whose programs the
-# carried cache holds first, while the others compile ahead), PROBE (start: a shell command run detached beside
-# the worker, e.g. a bench_compile.py timing; its output comes back as $OUT/probe.log with every call, as
-# the worker's does as $OUT/worker.log),
-# LEPJAX_CACHE_DIR (default .jax_cache). tests/test_device_scripts.py runs start / collect / unpack on the CPU with the tiny preset.
+# runs/gpu), GPU_CACHE (the carried cache parts, default .gpu_cache), SET (CampaignConfig overrides for
+# --set, e.g. "figures=fig3"), ONLY (start: the units to run, in this order, e.g. "noise.0 noise.1
+# lep1_ddpg": those whose programs the carried cache holds first, while the others compile ahead), PROBE
+# (start: a shell command run detached beside the worker, e.g. a bench_compile.py timing), LEPJAX_CACHE_DIR
+# (default .jax_cache). Every call brings back the probe's output so far as $OUT/probe.log and the
+# worker's as $OUT/worker.log. tests/test_device_scripts.py runs start / collect / unpack on the CPU with
+# the tiny preset.
 MODE=${1:?start, collect or cache}; RESULTS=${2:?results folder}; PRESET=${3:-paper}; BUDGET=${4:-1500}
 CALL_S=${CALL_S:-560}; GPU_DIR=${GPU_DIR:-runs/gpu}; GPU_CACHE=${GPU_CACHE:-.gpu_cache}; OUT=${OUT:?the folder whose files come back}
 T0=$(date +%s)
