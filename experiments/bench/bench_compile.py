@@ -5,8 +5,9 @@ Cold: a fresh persistent cache each call (``LEPJAX_CACHE_DIR`` pointing at an em
 ``init`` and ``train chunk`` programs (``units.prepare_train(...).lower_specs()``; an LEP unit with
 untrained LEPs of the right sizes) are traced and compiled one after another, and with ``--together``
 the train chunks of the named units are traced and compiled in threads at once, as two compilers
-of one campaign would; ``--run N`` then runs each unit's init and N train chunks, timing each. Prints wall and CPU seconds (CPU > wall: XLA:CPU compiles on several threads),
-after a line naming the backend, the device and ``XLA_FLAGS`` (on a GPU: which compiler flags were timed).
+of one campaign would; ``--run N`` then runs each unit's init and N train chunks, timing each. Prints
+wall and CPU seconds (CPU > wall: XLA:CPU compiles on several threads), after a line naming the
+backend, the device and ``XLA_FLAGS`` (on a GPU: which compiler flags were timed).
 
     LEPJAX_CACHE_DIR=$(mktemp -d) python experiments/bench/bench_compile.py
     LEPJAX_CACHE_DIR=$(mktemp -d) python experiments/bench/bench_compile.py --together --units fig3-ppo fig3-noise
