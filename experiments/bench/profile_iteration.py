@@ -33,14 +33,55 @@ from lepjax.experiments.bench import TrainCase  # noqa: E402
 from lepjax.io import atomic_write_text, run_metadata  # noqa: E402
 
 
+KERNEL_OPS = ("fusion", "custom-call", "dot", "copy", "gather", "scatter", "dynamic-update-slice", "reduce",
+              "reduce-window", "concatenate", "slice", "transpose", "sort")
+"""Top-level HLO instructions of a computation that run as (at least) one kernel each: the kernel-count
+proxy (ours). Tuple plumbing, bitcasts, constants and parameters run none."""
+
+
+def _computations(text: str) -> dict:
+    """{computation name: its instruction lines} of a compiled program's HLO text."""
+    comps, cur = {}, None
+    for line in text.splitlines():
+        if not line.startswith(" "):
+            m = re.match(r"^(?:ENTRY )?%?(\S+) .*\{$", line)
+            if m:
+                cur = comps.setdefault(m.group(1), [])
+            continue
+        if cur is not None:
+            cur.append(line)
+    return comps
+
+
+def _kernels(lines) -> dict:
+    """{op: count} of the kernel-running instructions among ``lines``, and "by_source": the ten op names
+    (jax's metadata, the part below the loop) that most of them come from."""
+    ops, src = {}, {}
+    for line in lines:
+        m = re.search(r"= \S+ ([\w\-]+)\(", line)
+        if not m or m.group(1) not in KERNEL_OPS:
+            continue
+        ops[m.group(1)] = ops.get(m.group(1), 0) + 1
+        name = re.search(r'op_name="([^"]+)"', line)
+        name = re.sub(r"\[.*?\]", "", name.group(1).split("/while/body/")[-1]) if name else "?"
+        src[name] = src.get(name, 0) + 1
+    top = sorted(src.items(), key=lambda kv: -kv[1])[:10]
+    return {"kernels": sum(ops.values()), "ops": ops, "by_source": dict(top)}
+
+
 def kernel_counts(compiled) -> dict:
-    """Fusions / custom calls / while loops in a compiled program's HLO text (a kernel-count proxy)."""
+    """Kernels of a compiled program (HLO text): the whole program's fusions / custom calls / while
+    loops, and per while loop body (the eight with the most kernels, on a DDPG chunk the env step, its
+    physics and the gradient step) its kernels per iteration (inner loops counted once) and their sources."""
     try:
         text = compiled.as_text()
     except Exception as e:  # noqa: BLE001  (some backends keep no text)
         return {"error": str(e)}
+    comps = _computations(text)
+    bodies = {m.group(1) for m in re.finditer(r" while\(.*?body=%?([\w.\-]+)", text)}
+    loops = sorted((dict(_kernels(comps[b]), body=b[:60]) for b in bodies if b in comps), key=lambda d: -d["kernels"])[:8]
     return {"fusion": len(re.findall(r"= \S+ fusion\(", text)), "custom_call": len(re.findall(r"custom-call\(", text)),
-            "while": len(re.findall(r" while\(", text)), "hlo_chars": len(text)}
+            "while": len(re.findall(r" while\(", text)), "hlo_chars": len(text), "loop_bodies": loops}
 
 
 def parse_case(s):
