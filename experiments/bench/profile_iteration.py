@@ -11,7 +11,9 @@ t_env and t_grad:
 Cases (force task: the table, as in the contact tasks): DDPG Gaussian at (L, E, K) for K in
 {1, 101}; DDPG + LEP (h 25) at K = 1 (the LSTM's cost per env step); PPO at (L, E). Programs are
 lowered one after the other, compiled in ``--compile-threads`` threads, then run one at a time.
-It also counts the kernels (HLO fusions and custom calls) of each compiled chunk.
+It also counts the kernels of each compiled chunk (``kernel_counts``: per while-loop body, so the env
+step's and the gradient step's apart), with ``--compile-only`` too: that needs no GPU time beyond the
+compiler's, so it can run beside a campaign worker.
 
     python experiments/bench/profile_iteration.py --out $OUT/profile.json
 """
@@ -139,7 +141,10 @@ def main(argv=None):
             print(f"compiled {c.spec}: {c.compile_s}", flush=True)
     doc["compile_done_s"] = time.time() - t_start
     doc["compile"] = {c.spec: dict(c.compile_s, lower=c.lower_s, wall=c.compile_wall_s) for c in cases}
+    doc["kernels"] = {c.spec: kernel_counts(c.compiled["chunk"]) for c in cases}  # what the backend compiled
     save()
+    for spec, k in doc["kernels"].items():
+        print(f"{spec}: kernels per loop body " + ", ".join(f"{b['kernels']}" for b in k.get("loop_bodies", [])), flush=True)
     if args.compile_only:
         return
     for c in cases:
@@ -147,12 +152,11 @@ def main(argv=None):
             print(f"budget: skipping {c.spec}", flush=True)
             continue
         row = c.run(args.repeats)
-        row.update(spec=c.spec, lower_s=c.lower_s, compile_wall_s=c.compile_wall_s,
-                   kernels=kernel_counts(c.compiled["chunk"]))
+        row.update(spec=c.spec, lower_s=c.lower_s, compile_wall_s=c.compile_wall_s)
         doc["rows"].append(row)
         save()
         print(f"{c.spec}: chunk {row['t_chunk_s']:.3f} s, eval {row['t_eval_s']:.3f} s, "
-              f"{row['train_steps_per_s']:,.0f} env-steps/s, kernels {row['kernels']}", flush=True)
+              f"{row['train_steps_per_s']:,.0f} env-steps/s", flush=True)
         del c.compiled
     # solve for t_env, t_grad from the ddpg K pairs at the same (L, E)
     by = {r["spec"]: r for r in doc["rows"]}
