@@ -54,3 +54,42 @@ def test_cli_bench_prints_and_writes_json(tmp_path, capsys):
     assert "unknown part(s) ['walltime']" in capsys.readouterr().err
     assert cli_main(["bench", "runs"]) == 2 and "--runs DIR" in capsys.readouterr().err
     assert cli_main(["bench", "runs", "--runs", str(tmp_path / "nothing")]) == 2
+
+
+def _profile_iteration():
+    """experiments/bench/profile_iteration.py as a module (a script, not part of the package)."""
+    import importlib.util  # noqa: PLC0415
+    from pathlib import Path  # noqa: PLC0415
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "bench" / "profile_iteration.py"
+    spec = importlib.util.spec_from_file_location("profile_iteration", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_kernel_counts_per_loop_body():
+    """Two scans of different bodies: one loop body each, the bigger first, its kernels named by source."""
+    import jax  # noqa: PLC0415
+    import jax.numpy as jnp  # noqa: PLC0415
+
+    def program(x, w):
+        def small(c, _):
+            return jnp.sin(c) * 2.0, None
+
+        def big(c, _):
+            h = jnp.tanh(c @ w)
+            g = jnp.exp(-jnp.cumsum(h, axis=1))
+            return jnp.sort(h + g @ w.T, axis=1), None
+
+        x, _ = jax.lax.scan(small, x, None, length=7)
+        x, _ = jax.lax.scan(big, x, None, length=5)
+        return x
+
+    x, w = jnp.ones((4, 8)), jnp.ones((8, 8)) / 8
+    counts = _profile_iteration().kernel_counts(jax.jit(program).lower(x, w).compile())
+    assert counts["while"] == 2 and len(counts["loop_bodies"]) == 2, counts
+    big, small = counts["loop_bodies"]
+    assert big["kernels"] > small["kernels"] >= 1
+    assert big["ops"].get("sort", 0) >= 1 and "sort" not in small["ops"]
+    assert sum(big["by_source"].values()) <= big["kernels"]
