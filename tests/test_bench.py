@@ -93,3 +93,12 @@ def test_kernel_counts_per_loop_body():
     assert big["kernels"] > small["kernels"] >= 1
     assert big["ops"].get("sort", 0) >= 1 and "sort" not in small["ops"]
     assert sum(big["by_source"].values()) <= big["kernels"]
+
+
+def test_opcode_of_hlo_lines_with_tuple_shapes():
+    """A multi-output fusion's tuple shape (spaces, nested parentheses) does not hide its opcode."""
+    opcode = _profile_iteration()._opcode
+    assert opcode("  %f.2 = (f32[4,1]{1,0}, (s32[], f32[2]{0})) fusion(%a, %b), kind=kLoop") == "fusion"
+    assert opcode("  ROOT %d = f32[4,8]{1,0} dot(%x, %w), lhs_contracting_dims={1}") == "dot"
+    assert opcode("  %c = s32[] constant(0)") == "constant"
+    assert opcode("}") is None

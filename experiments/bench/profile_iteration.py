@@ -55,15 +55,32 @@ def _computations(text: str) -> dict:
     return comps
 
 
+def _opcode(line: str):
+    """The HLO opcode of an instruction line (``%x = SHAPE opcode(...)``; a tuple SHAPE, as a multi-output
+    fusion's, may hold spaces and nested parentheses), or None."""
+    _, eq, rest = line.partition(" = ")
+    if not eq:
+        return None
+    if rest.startswith("("):  # skip the tuple shape
+        depth = 0
+        for i, ch in enumerate(rest):
+            depth += (ch == "(") - (ch == ")")
+            if depth == 0:
+                rest = rest[i + 1:]
+                break
+    m = re.match(r"\s*(?:\S+\s+)??([\w\-]+)\(", rest)
+    return m.group(1) if m else None
+
+
 def _kernels(lines) -> dict:
     """{op: count} of the kernel-running instructions among ``lines``, and "by_source": the ten op names
     (jax's metadata, the part below the loop) that most of them come from."""
     ops, src = {}, {}
     for line in lines:
-        m = re.search(r"= \S+ ([\w\-]+)\(", line)
-        if not m or m.group(1) not in KERNEL_OPS:
+        op = _opcode(line)
+        if op not in KERNEL_OPS:
             continue
-        ops[m.group(1)] = ops.get(m.group(1), 0) + 1
+        ops[op] = ops.get(op, 0) + 1
         name = re.search(r'op_name="([^"]+)"', line)
         name = re.sub(r"\[.*?\]", "", name.group(1).split("/while/body/")[-1]) if name else "?"
         src[name] = src.get(name, 0) + 1
@@ -82,7 +99,8 @@ def kernel_counts(compiled) -> dict:
     comps = _computations(text)
     bodies = {m.group(1) for m in re.finditer(r" while\(.*?body=%?([\w.\-]+)", text)}
     loops = sorted((dict(_kernels(comps[b]), body=b[:60]) for b in bodies if b in comps), key=lambda d: -d["kernels"])[:8]
-    return {"fusion": len(re.findall(r"= \S+ fusion\(", text)), "custom_call": len(re.findall(r"custom-call\(", text)),
+    opcodes = [_opcode(line) for lines in comps.values() for line in lines]
+    return {"fusion": opcodes.count("fusion"), "custom_call": opcodes.count("custom-call"),
             "while": len(re.findall(r" while\(", text)), "hlo_chars": len(text), "loop_bodies": loops}
 
 
