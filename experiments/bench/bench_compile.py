@@ -72,6 +72,16 @@ def run_chunks(unit, tp, init, chunk, n: int) -> list:
     return rows
 
 
+def wait_for(files, poll_s: float = 1.0) -> dict:
+    """Block until every file in ``files`` exists; a row with the seconds waited."""
+    t0 = time.perf_counter()
+    while not all(f.exists() for f in files):
+        time.sleep(poll_s)
+    row = {"waited_for": [str(f) for f in files], "seconds": time.perf_counter() - t0}
+    print(json.dumps(row), flush=True)
+    return row
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--preset", default="quick", choices=tuple(configs.PRESETS), help="the campaign's preset (default quick)")
@@ -80,8 +90,13 @@ def main(argv=None):
     ap.add_argument("--together", action="store_true", help="the units' train chunks in threads at once")
     ap.add_argument("--run", type=int, default=0, metavar="N",
                     help="then run each unit's init and N train chunks, timing each (not with --together)")
+    ap.add_argument("--wait-for", nargs="+", type=Path, default=[], metavar="FILE",
+                    help="with --run: after compiling, wait until these files exist before running (so "
+                         "processes with other XLA_FLAGS time their chunks one at a time on one GPU)")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     args = ap.parse_args(argv)
+    if args.wait_for and not args.run:
+        sys.exit("bench_compile: --wait-for delays --run; give --run N too")
     if args.run and args.together:
         sys.exit("bench_compile: --run times programs one at a time; leave out --together")
     figures = args.figures or (["fig3"] if args.preset == "quick" else None)
@@ -98,6 +113,7 @@ def main(argv=None):
                 rows.append({"unit": unit, "program": name, **timing})
                 print(json.dumps(rows[-1]), flush=True)
                 if args.run and name == "train chunk":
+                    rows.append(wait_for(args.wait_for))
                     rows += run_chunks(unit, tp, compiled[unit, "init"], compiled[unit, name], args.run)
         else:
             t0 = time.perf_counter()

@@ -1,23 +1,37 @@
 #!/bin/bash
-# One device call: how long a paper DDPG unit's programs take to compile cold on the GPU with XLA's
-# default flags and with GEMM autotuning off (--xla_gpu_autotune_level=0), and what autotuning off costs
-# per train chunk. Both compile at once, each with a fresh compilation cache; the autotuning-off process
-# then runs init and RUN_CHUNKS train chunks (while the default one may still be autotuning on the GPU:
-# its first chunks can read slow). Rows (JSON lines, bench_compile.py) come back as $OUT/<flags>.jsonl.
+# One device call: what XLA:GPU flags do to a paper DDPG unit, cold. Three processes, each with its
+# own fresh compilation cache, compile the unit's programs at once (16 CPU cores):
+#   default    XLA's default flags: compile only (how long the cold compile takes; GEMM autotuning is
+#              the suspect for its ~6 min);
+#   autotune0  --xla_gpu_autotune_level=0: compile, then init and RUN_CHUNKS train chunks;
+#   whilecmd   autotune0 plus while loops and conditionals in CUDA graphs (command buffers; by default
+#              XLA:GPU graphs only the kernel runs between them and reads every loop's predicate back
+#              to the host, once per iteration: the substeps, the line search, the gradient steps).
+# The chunk runs take turns (bench_compile.py --wait-for): autotune0's after default has finished,
+# whilecmd's after autotune0's, so no chunk shares the GPU with another process's work. Rows (JSON
+# lines) come back as $OUT/<name>.jsonl, each process's stderr tail as $OUT/<name>.err.tail.
 #
-#   run(carry=[".whl"], timeout_s=560): bash experiments/device/compile_flags.sh noise.0
+#   run(carry=[".whl"], timeout_s=600): bash experiments/device/compile_flags.sh noise.0
 #
-# Environment: PRESET (default paper), RUN_CHUNKS (default 3), LIMIT_S (seconds each process may take, default 480).
-UNIT=${1:-noise.0}; PRESET=${PRESET:-paper}; RUN_CHUNKS=${RUN_CHUNKS:-3}; LIMIT_S=${LIMIT_S:-480}; OUT=${OUT:?the folder whose files come back}
+# Environment: PRESET (default paper), RUN_CHUNKS (default 3), LIMIT_S (seconds each process may take,
+# default 540), DEFAULT_LIMIT_S (the default-flags compile's, default 330: past it, the answer is
+# "longer", and the chunk runs may start).
+UNIT=${1:-noise.0}; PRESET=${PRESET:-paper}; RUN_CHUNKS=${RUN_CHUNKS:-3}; LIMIT_S=${LIMIT_S:-540}
+DEFAULT_LIMIT_S=${DEFAULT_LIMIT_S:-330}; OUT=${OUT:?the folder whose files come back}
 source experiments/device/gpu_env.sh  # the carried wheels, the GPU's name
-bench() {  # name, XLA_FLAGS, extra arguments
-  XLA_FLAGS=$2 LEPJAX_CACHE_DIR=$(mktemp -d) timeout "$LIMIT_S" \
-    python3 experiments/bench/bench_compile.py --preset "$PRESET" --units "$UNIT" "${@:3}" 2> "$OUT/$1.err" \
+CMD_TYPES=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,DYNAMIC_SLICE_FUSION  # XLA's default command buffers
+TURN=$(mktemp -d)  # <name>.done once a process has finished
+bench() {  # name, seconds, XLA_FLAGS, extra arguments
+  XLA_FLAGS=$3 LEPJAX_CACHE_DIR=$(mktemp -d) timeout "$2" \
+    python3 experiments/bench/bench_compile.py --preset "$PRESET" --units "$UNIT" "${@:4}" 2> "$OUT/$1.err" \
     | tee "$OUT/$1.jsonl"
+  touch "$TURN/$1.done"
   grep -v -i warn "$OUT/$1.err" | tail -20 > "$OUT/$1.err.tail" && rm "$OUT/$1.err"
 }
 T0=$(date +%s)
-bench autotune0 --xla_gpu_autotune_level=0 --run "$RUN_CHUNKS" &
-bench default "" &
+bench default "$DEFAULT_LIMIT_S" "" &
+bench autotune0 "$LIMIT_S" --xla_gpu_autotune_level=0 --run "$RUN_CHUNKS" --wait-for "$TURN/default.done" &
+bench whilecmd "$LIMIT_S" "--xla_gpu_autotune_level=0 --xla_gpu_enable_command_buffer=$CMD_TYPES,WHILE,CONDITIONAL" \
+  --run "$RUN_CHUNKS" --wait-for "$TURN/default.done" "$TURN/autotune0.done" &
 wait
 echo "call $(( $(date +%s) - T0 )) s"
