@@ -56,13 +56,13 @@ def test_cli_bench_prints_and_writes_json(tmp_path, capsys):
     assert cli_main(["bench", "runs", "--runs", str(tmp_path / "nothing")]) == 2
 
 
-def _profile_iteration():
-    """experiments/bench/profile_iteration.py as a module (a script, not part of the package)."""
+def _bench_script(name: str):
+    """experiments/bench/<name>.py as a module (a script, not part of the package)."""
     import importlib.util  # noqa: PLC0415
     from pathlib import Path  # noqa: PLC0415
 
-    path = Path(__file__).resolve().parents[1] / "experiments" / "bench" / "profile_iteration.py"
-    spec = importlib.util.spec_from_file_location("profile_iteration", path)
+    path = Path(__file__).resolve().parents[1] / "experiments" / "bench" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -87,7 +87,7 @@ def test_kernel_counts_per_loop_body():
         return x
 
     x, w = jnp.ones((4, 8)), jnp.ones((8, 8)) / 8
-    counts = _profile_iteration().kernel_counts(jax.jit(program).lower(x, w).compile())
+    counts = _bench_script("profile_iteration").kernel_counts(jax.jit(program).lower(x, w).compile())
     assert counts["while"] == 2 and len(counts["loop_bodies"]) == 2, counts
     big, small = counts["loop_bodies"]
     assert big["kernels"] > small["kernels"] >= 1
@@ -97,8 +97,21 @@ def test_kernel_counts_per_loop_body():
 
 def test_opcode_of_hlo_lines_with_tuple_shapes():
     """A multi-output fusion's tuple shape (spaces, nested parentheses) does not hide its opcode."""
-    opcode = _profile_iteration()._opcode
+    opcode = _bench_script("profile_iteration")._opcode
     assert opcode("  %f.2 = (f32[4,1]{1,0}, (s32[], f32[2]{0})) fusion(%a, %b), kind=kLoop") == "fusion"
     assert opcode("  ROOT %d = f32[4,8]{1,0} dot(%x, %w), lhs_contracting_dims={1}") == "dot"
     assert opcode("  %c = s32[] constant(0)") == "constant"
     assert opcode("}") is None
+
+
+def test_bench_compile_waits_for_its_turn(tmp_path):
+    """``bench_compile.wait_for`` returns only once every named file exists, and says how long it waited."""
+    import threading  # noqa: PLC0415
+
+    mod = _bench_script("bench_compile")
+    a, b = tmp_path / "a.done", tmp_path / "b.done"
+    a.touch()
+    threading.Timer(0.3, b.touch).start()
+    row = mod.wait_for([a, b], poll_s=0.05)
+    assert b.exists() and row["seconds"] >= 0.25 and row["waited_for"] == [str(a), str(b)]
+    assert mod.wait_for([], poll_s=0.05)["seconds"] < 0.05
