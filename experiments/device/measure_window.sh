@@ -1,0 +1,31 @@
+#!/bin/bash
+# One device call for a window too short for a campaign unit (under about 700 s of device time): the
+# measurements that decide how to cut the `paper` plan (docs/campaign.md), in one call of <= 580 s.
+#   1. the shipped env's control step at large batch (probe_physics.py, force:contact, alone on the GPU):
+#      the cost model's large-batch rate (GPU_COST["env_rate"]) is the old physics' on an H100, and it
+#      sets how many lanes a unit holds (two 400-lane noise units or one of 800);
+#   2. compile_flags.sh on UNIT: cold compile with and without GEMM autotuning, then its train chunks
+#      without autotuning, with and without while loops in CUDA graphs;
+#   3. beside 2, the GPU's kernels per env step and per gradient step (profile_iteration.py
+#      --compile-only, autotuning off).
+# Files come back under $OUT: probe_large.json, compile_flags' <name>.jsonl / .err.tail, kernels.json,
+# kernels.log.
+#
+#   run(carry=[".whl"], timeout_s=600): bash experiments/device/measure_window.sh noise.0
+#
+# Environment: CALL_LIMIT_S (the whole call, default 580), BATCHES (step 1, default "6400 12800 25600").
+UNIT=${1:-noise.0}; CALL_LIMIT_S=${CALL_LIMIT_S:-580}; BATCHES=${BATCHES:-6400 12800 25600}
+OUT=${OUT:?the folder whose files come back}
+T0=$(date +%s)
+left() { echo $(( CALL_LIMIT_S - ($(date +%s) - T0) - ${1:-0} )); }
+source experiments/device/gpu_env.sh  # the carried wheels, the GPU's name
+LEPJAX_CACHE_DIR=$(mktemp -d) timeout 150 python3 experiments/bench/probe_physics.py --variants base \
+  --tasks force:contact --batches $BATCHES --target-s 0.5 --repeats 3 --tag default --out "$OUT/probe_large.json" 2>&1 \
+  | grep -v -i "warn\|import warp\|mujoco_warp" | tail -12
+echo "physics probe done at $(( $(date +%s) - T0 )) s"
+(XLA_FLAGS=--xla_gpu_autotune_level=0 LEPJAX_CACHE_DIR=$(mktemp -d) timeout "$(left 20)" \
+  python3 experiments/bench/profile_iteration.py --compile-only --cases ddpg:400:16:101 lep:320:16:1 \
+  --out "$OUT/kernels.json" 2>&1 | grep -v -i warn | tail -20 > "$OUT/kernels.log") &
+LIMIT_S=$(left 10) DEFAULT_LIMIT_S=$(( $(left 10) * 3 / 5 )) bash experiments/device/compile_flags.sh "$UNIT"
+wait
+echo "call $(( $(date +%s) - T0 )) s"
