@@ -13,7 +13,9 @@
 #
 #   run(carry=[".whl"], timeout_s=600): bash experiments/device/measure_window.sh noise.0
 #
-# Environment: CALL_LIMIT_S (the whole call, default 580), BATCHES (step 1, default "6400 12800 25600").
+# Environment: CALL_LIMIT_S (the whole call, default 580), BATCHES (step 1, default "6400 12800 25600"),
+# DEFAULT_LIMIT_S (the default-flags compile's seconds, default 3/5 of what is left; 1 leaves it out,
+# for a short window: it is known to take about 6 min).
 UNIT=${1:-noise.0}; CALL_LIMIT_S=${CALL_LIMIT_S:-580}; BATCHES=${BATCHES:-6400 12800 25600}
 OUT=${OUT:?the folder whose files come back}
 T0=$(date +%s)
@@ -26,6 +28,6 @@ echo "physics probe done at $(( $(date +%s) - T0 )) s"
 (XLA_FLAGS=--xla_gpu_autotune_level=0 LEPJAX_CACHE_DIR=$(mktemp -d) timeout "$(left 20)" \
   python3 experiments/bench/profile_iteration.py --compile-only --cases ddpg:400:16:101 lep:320:16:1 \
   --out "$OUT/kernels.json" 2>&1 | grep -v -i warn | tail -20 > "$OUT/kernels.log") &
-LIMIT_S=$(left 10) DEFAULT_LIMIT_S=$(( $(left 10) * 3 / 5 )) bash experiments/device/compile_flags.sh "$UNIT"
+LIMIT_S=$(left 10) DEFAULT_LIMIT_S=${DEFAULT_LIMIT_S:-$(( $(left 10) * 3 / 5 ))} bash experiments/device/compile_flags.sh "$UNIT"
 wait
 echo "call $(( $(date +%s) - T0 )) s"
