@@ -115,3 +115,11 @@ def test_bench_compile_waits_for_its_turn(tmp_path):
     row = mod.wait_for([a, b], poll_s=0.05)
     assert b.exists() and row["seconds"] >= 0.25 and row["waited_for"] == [str(a), str(b)]
     assert mod.wait_for([], poll_s=0.05)["seconds"] < 0.05
+
+
+def test_profile_iteration_cases_parse_or_name_the_bad_one():
+    parse = _bench_script("profile_iteration").parse_case
+    assert parse("lep:320:16:1") == ("lep", 320, 16, 1)
+    for bad in ("x", "sac:1:1:1", "ddpg:400:16", "ddpg:4oo:16:1"):
+        with pytest.raises(SystemExit, match=f"--cases '{bad}': want agent:lanes:envs:K"):
+            parse(bad)

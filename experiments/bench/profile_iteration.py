@@ -105,9 +105,12 @@ def kernel_counts(compiled) -> dict:
 
 
 def parse_case(s):
-    """agent:L:E:K, e.g. ddpg:800:16:1, lep:320:16:1, ppo:180:16:0."""
-    a, L, E, K = s.split(":")
-    return a, int(L), int(E), int(K)
+    """agent:L:E:K (agent, lanes, envs per lane, K), e.g. ddpg:800:16:1, lep:320:16:1, ppo:180:16:0."""
+    parts = s.split(":")
+    if len(parts) != 4 or parts[0] not in ("ddpg", "lep", "ppo") or not all(p.isdigit() for p in parts[1:]):
+        raise SystemExit(f"profile_iteration: --cases {s!r}: want agent:lanes:envs:K with agent ddpg, lep or ppo "
+                         "and whole numbers, e.g. ddpg:400:16:101")
+    return parts[0], int(parts[1]), int(parts[2]), int(parts[3])
 
 
 def main(argv=None):

@@ -8,7 +8,8 @@
 #      without autotuning, with and without while loops in CUDA graphs;
 #   3. beside 2, the GPU's kernels per env step and per gradient step (profile_iteration.py
 #      --compile-only, autotuning off).
-# Files come back under $OUT: probe_large.json, compile_flags' <name>.jsonl / .err.tail, kernels.json,
+# Steps 1 and 3 are probe_beside_worker.sh's, which a campaign window runs beside its worker.
+# Files come back under $OUT: probe_large.log (its rows as JSON), compile_flags' <name>.jsonl / .err.tail, kernels.json,
 # kernels.log.
 #
 #   run(carry=[".whl"], timeout_s=600): bash experiments/device/measure_window.sh noise.0
@@ -21,13 +22,10 @@ OUT=${OUT:?the folder whose files come back}
 T0=$(date +%s)
 left() { echo $(( CALL_LIMIT_S - ($(date +%s) - T0) - ${1:-0} )); }
 source experiments/device/gpu_env.sh  # the carried wheels, the GPU's name
-LEPJAX_CACHE_DIR=$(mktemp -d) timeout 150 python3 experiments/bench/probe_physics.py --variants base \
-  --tasks force:contact --batches $BATCHES --target-s 0.5 --repeats 3 --tag default --out "$OUT/probe_large.json" 2>&1 \
-  | grep -v -i "warn\|import warp\|mujoco_warp" | tail -12
-echo "physics probe done at $(( $(date +%s) - T0 )) s"
-(XLA_FLAGS=--xla_gpu_autotune_level=0 LEPJAX_CACHE_DIR=$(mktemp -d) timeout "$(left 20)" \
-  python3 experiments/bench/profile_iteration.py --compile-only --cases ddpg:400:16:101 lep:320:16:1 \
-  --out "$OUT/kernels.json" 2>&1 | grep -v -i warn | tail -20 > "$OUT/kernels.log") &
+BATCHES="$BATCHES" CASES= TAG=alone bash experiments/device/probe_beside_worker.sh > "$OUT/probe_large.log" 2>&1  # 1, alone on the GPU
+tail -4 "$OUT/probe_large.log"
+(BATCHES= KERNELS_JSON="$OUT/kernels.json" XLA_FLAGS=--xla_gpu_autotune_level=0 timeout "$(left 20)" \
+  bash experiments/device/probe_beside_worker.sh > "$OUT/kernels.log" 2>&1) &  # 3
 LIMIT_S=$(left 10) DEFAULT_LIMIT_S=${DEFAULT_LIMIT_S:-$(( $(left 10) * 3 / 5 ))} bash experiments/device/compile_flags.sh "$UNIT"
 wait
 echo "call $(( $(date +%s) - T0 )) s"

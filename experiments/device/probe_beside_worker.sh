@@ -1,0 +1,28 @@
+#!/bin/bash
+# The measurements a campaign window runs beside its worker (campaign.sh start's PROBE), while the
+# worker is still compiling its first unit and the GPU is idle or nearly so; everything goes to stdout,
+# which campaign.sh brings back as $OUT/probe.log with every call:
+#   1. the shipped env's control step at large batch (probe_physics.py, force:contact; BATCHES): the
+#      cost model's large-batch rate (GPU_COST["env_rate"], from the old physics on an H100) sets how
+#      many lanes a unit may hold, and so how many noise units `paper` and `paper3` need;
+#   2. the GPU's kernels per env step and per gradient step of a noise and an LEP unit's train chunk
+#      (profile_iteration.py --compile-only; compiling only, on the host).
+# XLA_FLAGS come from the caller (the worker's: with --xla_gpu_autotune_level=0 the worker's compile
+# leaves the GPU idle, so step 1 times the GPU alone).
+#
+#   PROBE='bash experiments/device/probe_beside_worker.sh' bash experiments/device/campaign.sh start ...
+#
+# Environment: BATCHES (step 1, default "6400 12800 25600"; set empty to leave it out), CASES (step 2,
+# default "ddpg:400:16:101 lep:320:16:1"; empty: left out), KERNELS_JSON (where step 2's JSON goes too), TAG (step 1's rows, default beside-worker).
+BATCHES=${BATCHES-6400 12800 25600}; CASES=${CASES-ddpg:400:16:101 lep:320:16:1}
+T0=$(date +%s)
+J=$(mktemp -d)
+[ -n "$BATCHES" ] && { LEPJAX_CACHE_DIR=$(mktemp -d) timeout 200 python3 experiments/bench/probe_physics.py --variants base \
+  --tasks force:contact --batches $BATCHES --target-s 0.5 --repeats 3 --tag "${TAG:-beside-worker}" --out "$J/env.json" 2>&1 \
+  | grep -v -i "warn\|import warp\|mujoco_warp"
+cat "$J/env.json"
+echo "env probe done at $(( $(date +%s) - T0 )) s"; }
+[ -n "$CASES" ] && { LEPJAX_CACHE_DIR=$(mktemp -d) python3 experiments/bench/profile_iteration.py --compile-only --cases $CASES \
+  --out "$J/kernels.json" 2>&1 | grep -v -i warn
+cat "$J/kernels.json"; [ -n "$KERNELS_JSON" ] && cp "$J/kernels.json" "$KERNELS_JSON"
+echo "kernel counts done at $(( $(date +%s) - T0 )) s"; }
