@@ -4,9 +4,9 @@
 #   default    XLA's default flags: compile only (how long the cold compile takes; GEMM autotuning is
 #              the suspect for its ~6 min);
 #   autotune0  --xla_gpu_autotune_level=0: compile, then init and RUN_CHUNKS train chunks;
-#   whilecmd   autotune0 plus while loops and conditionals in CUDA graphs (command buffers; by default
-#              XLA:GPU graphs only the kernel runs between them and reads every loop's predicate back
-#              to the host, once per iteration: the substeps, the line search, the gradient steps).
+#   whilecmd   autotune0 plus while loops and conditionals in CUDA graphs (XLA's default command
+#              buffers leave them out; with them in, the env step alone gained 12 % at B = 32 on the
+#              H200, docs/design-notes.md: this times a whole train chunk, gradient steps included).
 # The chunk runs take turns (bench_compile.py --wait-for): autotune0's after default has finished,
 # whilecmd's after autotune0's, so no chunk shares the GPU with another process's work. Rows (JSON
 # lines) come back as $OUT/<name>.jsonl, each process's stderr tail as $OUT/<name>.err.tail.

@@ -9,8 +9,8 @@
 #   3. beside 2, the GPU's kernels per env step and per gradient step (profile_iteration.py
 #      --compile-only, autotuning off).
 # Steps 1 and 3 are probe_beside_worker.sh's, which a campaign window runs beside its worker.
-# Files come back under $OUT: probe_large.log (its rows as JSON), compile_flags' <name>.jsonl / .err.tail, kernels.json,
-# kernels.log.
+# Files come back under $OUT: probe_large.log (its rows as JSON), compile_flags' <name>.jsonl and
+# <name>.err.tail, kernels.json, kernels.log.
 #
 #   run(carry=[".whl"], timeout_s=600): bash experiments/device/measure_window.sh noise.0
 #

@@ -7,13 +7,15 @@
 #      many lanes a unit may hold, and so how many noise units `paper` and `paper3` need;
 #   2. the GPU's kernels per env step and per gradient step of a noise and an LEP unit's train chunk
 #      (profile_iteration.py --compile-only; compiling only, on the host).
-# XLA_FLAGS come from the caller (the worker's: with --xla_gpu_autotune_level=0 the worker's compile
-# leaves the GPU idle, so step 1 times the GPU alone).
+# XLA_FLAGS come from the caller (the worker's). With --xla_gpu_autotune_level=0 the worker's compile
+# should leave the GPU idle (no candidate kernels timed on it); with the default flags step 1 may share
+# the GPU with autotuning, and its rows say which flags were set.
 #
 #   PROBE='bash experiments/device/probe_beside_worker.sh' bash experiments/device/campaign.sh start ...
 #
 # Environment: BATCHES (step 1, default "6400 12800 25600"; set empty to leave it out), CASES (step 2,
-# default "ddpg:400:16:101 lep:320:16:1"; empty: left out), KERNELS_JSON (where step 2's JSON goes too), TAG (step 1's rows, default beside-worker).
+# default "ddpg:400:16:101 lep:320:16:1"; empty: left out), KERNELS_JSON (where step 2's JSON goes
+# too), TAG (step 1's rows, default beside-worker).
 BATCHES=${BATCHES-6400 12800 25600}; CASES=${CASES-ddpg:400:16:101 lep:320:16:1}
 T0=$(date +%s)
 J=$(mktemp -d)
