@@ -113,7 +113,8 @@ def main(argv=None):
                 rows.append({"unit": unit, "program": name, **timing})
                 print(json.dumps(rows[-1]), flush=True)
                 if args.run and name == "train chunk":
-                    rows.append(wait_for(args.wait_for))
+                    if args.wait_for:
+                        rows.append(wait_for(args.wait_for))
                     rows += run_chunks(unit, tp, compiled[unit, "init"], compiled[unit, name], args.run)
         else:
             t0 = time.perf_counter()
