@@ -100,6 +100,32 @@ def test_claims_are_exclusive_and_expire(tmp_path):
     assert claims.read(tmp_path, "u") is None
 
 
+def test_ctrl_c_while_claiming_leaves_no_claim(tmp_path, monkeypatch):
+    """An interrupt after the claim file exists but before the Claim is handed back frees the file, and
+    a heartbeat never brings back a freed claim (Ctrl-C's KeyboardInterrupt may come at any bytecode)."""
+    monkeypatch.setattr(claims, "HEARTBEAT_S", 0.05)
+    real = claims.Claim
+
+    class InterruptedClaim(real):
+        def __init__(self, path, info):
+            super().__init__(path, info)  # the heartbeat runs from here
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(claims, "Claim", InterruptedClaim)
+    with pytest.raises(KeyboardInterrupt):
+        claims.claim(tmp_path / "a", "u", "worker-a")
+    with pytest.raises(KeyboardInterrupt):
+        campaign.run(tmp_path / "b", TINY3, verbose=False, parallel=2)
+    time.sleep(0.3)  # several heartbeats
+    assert not list((tmp_path / "a").glob("*.json")) and not list((tmp_path / "b" / "claims").glob("*.json"))
+    monkeypatch.setattr(claims, "Claim", real)
+    held = claims.claim(tmp_path / "a", "u", "worker-a")
+    (tmp_path / "a" / "u.json").unlink()  # freed by someone else (or renamed away once expired)
+    time.sleep(0.3)
+    assert not (tmp_path / "a" / "u.json").exists()
+    held.release()
+
+
 def test_unit_dir_is_all_or_nothing(tmp_path):
     with pytest.raises(RuntimeError):
         with records.unit_dir(tmp_path, "u", {"x": 1}) as d:

@@ -457,23 +457,24 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                     break
                 u = fits[0]
                 todo.remove(u)
-                held = claims.claim(claims_dir, u.name, worker)
-                if held is None:  # another worker runs it
-                    wanted = [x for x in wanted if x.name != u.name]
-                    continue
-                started = True
-                if parallel == 1:  # here, one by one
-                    finish(u, _started(lambda u=u, held=held: run_unit(u, held)))
-                    break
-                try:
+                held = None
+                try:  # Ctrl-C from the claim until the unit is in ``inflight``: its claim is freed here
+                    held = claims.claim(claims_dir, u.name, worker)
+                    if held is None:  # another worker runs it
+                        wanted = [x for x in wanted if x.name != u.name]
+                        continue
+                    started = True
+                    if parallel == 1:  # here, one by one (``run_unit`` frees it)
+                        finish(u, _started(lambda u=u, held=held: run_unit(u, held)))
+                        break
                     tp = None
                     if serial and u.kind == "train":  # its programs and those before it, queued in plan order
                         queue_waiting_before(u)
                         tp = set_up(u, tolerant=True)
                     inflight[u.name] = (u, held, _started(lambda u=u, held=held, tp=tp: run_unit(u, held, tp),
                                                           f"lepjax-unit-{u.name}"))
-                except BaseException:  # Ctrl-C before it is in ``inflight``: its claim is freed here
-                    if u.name not in inflight:
+                except BaseException:
+                    if held is not None and u.name not in inflight:
                         held.release()
                     raise
             if serial and started:

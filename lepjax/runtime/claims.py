@@ -46,6 +46,8 @@ class Claim:
 
     def _beat(self):
         while not self._stop.wait(HEARTBEAT_S):
+            if not self.path.exists():  # freed (or taken over once expired): never bring it back
+                return
             self.info["heartbeat"] = time.time()
             tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex[:6]}")
             try:
@@ -89,9 +91,13 @@ def claim(folder, name: str, worker: str, ttl_s: float = CLAIM_TTL_S):
             except OSError:
                 return None
             continue
-        with os.fdopen(fd, "w") as f:
-            json.dump(info, f)
-        return Claim(path, info)
+        try:  # the file is ours from here: an interrupt (Ctrl-C) before the Claim is handed back frees it
+            with os.fdopen(fd, "w") as f:
+                json.dump(info, f)
+            return Claim(path, info)
+        except BaseException:
+            path.unlink(missing_ok=True)
+            raise
     return None
 
 
