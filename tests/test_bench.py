@@ -123,3 +123,18 @@ def test_profile_iteration_cases_parse_or_name_the_bad_one():
     for bad in ("x", "sac:1:1:1", "ddpg:400:16", "ddpg:4oo:16:1"):
         with pytest.raises(SystemExit, match=f"--cases '{bad}': want agent:lanes:envs:K"):
             parse(bad)
+
+
+def test_bench_lep_fit_times_both_fits_and_refuses_a_bad_chunk(tmp_path, capsys):
+    """``bench_lep_fit``: rows for one program per h and for all h in one program (whose LEPs agree to
+    float rounding), then their ratio; a step count that is no multiple of a chunk is one line."""
+    mod = _bench_script("bench_lep_fit")
+    with pytest.raises(SystemExit, match="--steps 5 must be a multiple of --eval-every 2"):
+        mod.main(["--steps", "5", "--eval-every", "2"])
+    out = tmp_path / "fit.json"
+    mod.main(["--hs", "2", "5", "--steps", "4", "--eval-every", "2", "--batch", "4", "--hidden", "4",
+              "--trajectories", "8", "--json", str(out)])
+    one, together, ratio = json.loads(out.read_text())
+    assert (one["mode"], together["mode"]) == ("one_by_one", "together") and one["hs"] == [2, 5]
+    np.testing.assert_allclose(one["final_val_nll"], together["final_val_nll"], rtol=1e-4, atol=1e-5)
+    assert ratio["wall_ratio_together"] == pytest.approx(together["wall_s"] / one["wall_s"])

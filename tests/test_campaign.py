@@ -182,6 +182,34 @@ def test_campaign_runs_to_the_end_and_plots(one_call):
     assert again["ran"] == [] and again["done"]
 
 
+def test_an_lep_unit_trains_its_leps_in_one_program_as_one_by_one(one_call, tmp_path, monkeypatch):
+    """The LEP unit of h = 6 and 10 (the tiny fig-3 campaign's policies), its LEPs trained as lanes of
+    one program (as on a GPU) and one program per h (as on a CPU): the same LEPs up to float rounding,
+    and the record says which."""
+    import shutil
+
+    import jax
+
+    from lepjax import lep
+
+    cfg = configs.with_overrides(TINY3, ["lep_h=6"])
+    by_name = {u.name: u for u in campaign.plan(cfg)}
+    leps = {}
+    for together in (False, True):
+        monkeypatch.setattr(campaign.U, "lep_fit_together", lambda together=together: together)
+        root = tmp_path / str(together)
+        shutil.copytree(one_call[0] / "units" / "fig3-ppo", root / "fig3-ppo")
+        rec = campaign.U.run(cfg, by_name["fig3-lep1"], root, sources=[by_name["fig3-ppo"]])
+        assert rec["counts"]["lep_fit"] == ("together" if together else "one_by_one")
+        assert set(rec["counts"]["leps"]) == {"6", "10"}
+        leps[together] = {h: lep.load_lep(root / "fig3-lep1" / f"lep_h{h}.npz").params for h in (6, 10)}
+    for h in (6, 10):
+        a, b = jax.tree.leaves(leps[False][h]), jax.tree.leaves(leps[True][h])
+        assert len(a) == len(b) == 7  # norm mean, std; lstm w_x, w_h, b; head w, b
+        for x, y in zip(a, b):
+            np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-5, err_msg=f"h {h}")
+
+
 def test_two_calls_give_the_numbers_of_one(one_call, tmp_path):
     d1, _ = one_call
     d2 = tmp_path / "two"
@@ -333,7 +361,10 @@ def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
         rec = records.read_record(root, name)
         assert rec["digest"] == by_name[name].digest, f"{name}: made with another config"
         assert "H100" in rec["device"] or "H200" in rec["device"], rec["device"]
-        assert abs(by_name[name].est_s - rec["wall_s"]) <= 0.15 * rec["wall_s"], (name, by_name[name].est_s, rec["wall_s"])
+        est = by_name[name].est_s
+        if rec["kind"] == "lep":  # its LEPs in one program, or (recorded before) one program per h
+            est = campaign.lep_estimate_s(cfg, together=rec["counts"].get("lep_fit") == "together")
+        assert abs(est - rec["wall_s"]) <= 0.15 * rec["wall_s"], (name, est, rec["wall_s"])
 
 
 def test_only_runs_its_units_in_the_order_given(tmp_path, monkeypatch):

@@ -80,6 +80,32 @@ def test_history_model_reaches_true_nll_state_only_model_cannot(synthetic_fit):
     assert np.all(np.isfinite(hist_h["train_nll"])) and np.all(np.isfinite(state_h["val_nll"]))
 
 
+def test_leps_of_several_h_train_together_as_each_alone():
+    """``train_leps``: LEPs of h = 3, 6, 10 as lanes of one program (shorter windows cut 10 long and
+    masked, the trajectories padded past their ends) train what ``train_lep`` trains for each alone:
+    the same initial params, windows and held-out windows; the same curves up to float rounding."""
+    base = synthetic(2, 96, t=16)
+    lengths = np.random.default_rng(3).integers(10, 17, size=base.count)  # windows near the ends: padding read
+    train = lep.TrajectoryDataset(base.states, base.actions, lengths, base.provenance)
+    val = synthetic(4, 24, t=16)
+    tcfg = lep.LEPTrainConfig(lr=3e-3, batch_size=16, steps=200, eval_every=100, val_windows=64)
+    hs = (3, 6, 10)
+    cfgs = [lep.LEPConfig(2, 2, h, hidden=8) for h in hs]
+    keys = [jax.random.fold_in(jax.random.key(7), h) for h in hs]
+    together = lep.train_leps(keys, cfgs, train, val, tcfg)
+    for k, c, (p, hist) in zip(keys, cfgs, together):
+        p1, hist1 = lep.train_lep(k, c, train, val, tcfg)
+        assert hist["val_nll_init"] == pytest.approx(hist1["val_nll_init"], abs=1e-6)  # same held-out windows
+        for name in ("train_nll", "val_nll", "grad_norm"):
+            np.testing.assert_allclose(hist[name], hist1[name], rtol=1e-4, atol=1e-5, err_msg=f"h {c.h} {name}")
+        for a, b in zip(jax.tree.leaves(p), jax.tree.leaves(p1)):
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+        assert hist["val_nll"][-1] < hist["val_nll_init"] - 0.3
+    assert len({round(float(h["val_nll"][-1]), 3) for _, h in together}) == 3  # three different LEPs
+    with pytest.raises(ValueError, match="differ in h only"):
+        lep.train_leps(keys[:2], [cfgs[0], lep.LEPConfig(2, 2, 6, hidden=16)], train, val, tcfg)
+
+
 def test_model_shapes_nll_units_and_log_std_clip():
     cfg = lep.LEPConfig(3, 2, 5, hidden=16)
     p = lep.init_model(jax.random.key(0), cfg, {"mean": np.ones(3), "std": np.array([2.0, 0.0, 1.0])})

@@ -59,8 +59,9 @@ GPU_COST = {
     "ppo_grad_s": 1.0e-3,  # one PPO minibatch step (fits H200 paper ppo: 284 s trained against 286 s modelled)
     "lstm_factor": 1.15,  # DDPG + LEP against DDPG per env step (CPU: 12-13 %, bench_train)
     "lep_data_s": 55.0,  # selecting and rolling out a source unit's policies (H200 paper lep1: 54 s)
-    "lep_compile_s": 25.0,  # per LEP trained (H200 paper lep1: 38 / 30 / 46 / 84 s for h = 10 / 25 / 50 / 100)
-    "lep_step_s_per_h": 2.9e-5,  # LEP training: seconds per gradient step and window step (the same fit)
+    "lep_compile_s": 25.0,  # the LEP program (H200 paper lep1, one LEP per program: 38 / 30 / 46 / 84 s for h = 10 / 25 / 50 / 100)
+    "lep_step_s_per_h": 2.9e-5,  # LEP training: seconds per gradient step and window step of the longest h
+    # (the same fit; the LEPs of all h train as lanes of one program, latency-bound: the longest h's time)
     "compile_s": 90.0,  # a DDPG unit's programs (H200: 85 s from the persistent cache; cold 6 min, compiled ahead)
     "ppo_compile_s": 36.0,  # a PPO unit's programs (H200 paper ppo: 36 s)
 }
@@ -74,12 +75,20 @@ def _bytes_per_lane(config: K.CampaignConfig, steps: int) -> float:
     return cap * per + final + 4 * 2**20  # + networks, optimisers, env states (ours: a few MiB)
 
 
+def lep_estimate_s(config: K.CampaignConfig, together: bool = True) -> float:
+    """Estimated seconds of an LEP unit on one H100: its LEPs (one per h) trained as lanes of one
+    program (``together``, as ``units.run_lep`` does), or one program after another (the LEP units
+    recorded before, whose counts lack ``lep_fit``)."""
+    g, hs = GPU_COST, config.lep_hs()
+    fits = [max(hs)] if together else hs
+    return g["lep_data_s"] + sum(g["lep_compile_s"] + config.lep_steps * h * g["lep_step_s_per_h"] for h in fits)
+
+
 def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, steps: int) -> float:
     """Estimated seconds of a unit on one H100, compilation included (``GPU_COST``)."""
     g = GPU_COST
     if kind == "lep":
-        hs = config.lep_hs()
-        return g["lep_data_s"] + sum(g["lep_compile_s"] + config.lep_steps * h * g["lep_step_s_per_h"] for h in hs)
+        return lep_estimate_s(config)
     E = config.ppo_num_envs if program == "ppo" else config.ddpg_num_envs
     t_env = lambda b: max(g["env_floor_s"], b / g["env_rate"])  # noqa: E731
     n_env = steps / E

@@ -398,8 +398,18 @@ def _nll_by_source(lcfg, params, held: lep.TrajectoryDataset, key, n: int) -> di
     return out
 
 
+def lep_fit_together() -> bool:
+    """Whether an LEP unit trains its LEPs (one per h) as lanes of one program (``lep.train_leps``):
+    on a GPU, where the steps are latency-bound and all h take about the longest h's time; not on a
+    CPU, which pays the masked steps of the shorter windows in full (paper sizes, 500 steps: 1.35x the
+    wall time of one program per h; BENCHMARKS.md "The LEP fit"). The LEPs are the same up to float
+    rounding either way."""
+    return jax.default_backend() != "cpu"
+
+
 def run_lep(config: K.CampaignConfig, unit: Unit, sources: list, units_root, out, verbose=False) -> dict:
-    """The LEP step of the pipeline: select, roll out, train one LEP per h of ``config.lep_hs()``."""
+    """The LEP step of the pipeline: select, roll out, train one LEP per h of ``config.lep_hs()`` (all
+    in one program where ``lep_fit_together()``)."""
     key = jax.random.fold_in(jax.random.key(config.seed), LEP_SEED_SALT[unit.program])
     k_roll, k_split, k_train, k_nll = jax.random.split(key, 4)
     t0 = time.perf_counter()
@@ -431,11 +441,13 @@ def run_lep(config: K.CampaignConfig, unit: Unit, sources: list, units_root, out
     a_tr, a_ho = train.actions[train.mask].astype(np.float64), held.actions[held.mask].astype(np.float64)
     mu, sd = a_tr.mean(0), np.maximum(a_tr.std(0), np.exp(lep.LOG_STD_MIN))
     marginal = float((0.5 * np.log(2 * np.pi * sd ** 2) + 0.5 * ((a_ho - mu) / sd) ** 2).mean())
-    per_h = {}
-    for h in config.lep_hs():
-        t1 = time.perf_counter()
-        lcfg = lep.LEPConfig(data.obs_size, data.act_size, h=h, hidden=config.lep_hidden)
-        params, hist = lep.train_lep(jax.random.fold_in(k_train, h), lcfg, train, held, tcfg, verbose=verbose)
+    per_h, hs, together = {}, config.lep_hs(), lep_fit_together()
+    lcfgs = [lep.LEPConfig(data.obs_size, data.act_size, h=h, hidden=config.lep_hidden) for h in hs]
+    fits = []
+    for group in [range(len(hs))] if together else [[j] for j in range(len(hs))]:
+        fits += lep.train_leps([jax.random.fold_in(k_train, hs[j]) for j in group], [lcfgs[j] for j in group],
+                               train, held, tcfg, verbose=verbose)
+    for h, lcfg, (params, hist) in zip(hs, lcfgs, fits):  # ``seconds``: those of the program that trained it
         summary = {"sources": data.provenance.get("sources", []),
                    "training": {**lep.summarize(hist), "train_config": tcfg.to_dict(), "n_train": train.count,
                                 "n_held_out": held.count, "val_nll_marginal_gaussian": marginal},
@@ -445,8 +457,9 @@ def run_lep(config: K.CampaignConfig, unit: Unit, sources: list, units_root, out
                          "val_nll_init": float(hist["val_nll_init"]), "final_train_nll": float(hist["train_nll"][-1]),
                          "val_nll_by_source": _nll_by_source(lcfg, params, held, jax.random.fold_in(k_nll, h),
                                                              config.lep_val_windows),
-                         "train_windows": int(train.num_windows(h)), "seconds": time.perf_counter() - t1}
+                         "train_windows": int(train.num_windows(h)), "seconds": float(hist["seconds"][-1])}
     return {"trajectories": data.count, "n_train": train.count, "n_held_out": held.count, "selection": selection,
+            "lep_fit": "together" if together else "one_by_one",  # (records without it: one_by_one)
             "val_nll_marginal_gaussian": marginal, "leps": per_h,
             "timings": {"data_s": t_data, "train_s": time.perf_counter() - t0 - t_data}}
 

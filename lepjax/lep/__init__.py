@@ -22,7 +22,7 @@ from lepjax.lep.model import (
     nll, sample_step, step, step_nll, zero_carry,
 )
 from lepjax.lep.process import LEPNoiseParams, LEPNoiseProcess, LEPNoiseState, make_lep_noise
-from lepjax.lep.train import LEPTrainConfig, summarize, train_lep
+from lepjax.lep.train import LEPTrainConfig, summarize, train_lep, train_leps
 
 __all__ = [
     "TrajectoryDataset", "concat", "from_rollouts", "load", "random_windows", "sample_windows",
@@ -30,5 +30,5 @@ __all__ = [
     "DEFAULT_HIDDEN", "LOG_STD_MAX", "LOG_STD_MIN", "LEPConfig", "batch_nll", "distribution", "gaussian_nll",
     "init_model", "log_prob", "nll", "sample_step", "step", "step_nll", "zero_carry",
     "LEPNoiseParams", "LEPNoiseProcess", "LEPNoiseState", "make_lep_noise",
-    "LEPTrainConfig", "summarize", "train_lep",
+    "LEPTrainConfig", "summarize", "train_lep", "train_leps",
 ]

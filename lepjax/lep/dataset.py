@@ -216,10 +216,14 @@ def load(path) -> TrajectoryDataset:
     return TrajectoryDataset.load(path)
 
 
-def sample_windows(key, states, actions, lengths, h: int, n: int):
-    """Array form of ``random_windows`` (jittable; h and n static): n windows of length h, start pairs
+def sample_windows(key, states, actions, lengths, h, n: int, length: int = None):
+    """Array form of ``random_windows`` (jittable; n static): n windows of length h, start pairs
     (i, k) uniform over {k + h <= lengths[i]}. Returns (states (n,h,obs), actions (n,h,act), i (n,), k (n,)).
+    ``length`` (static; default h, then static too): cut ``length`` >= h steps from each start instead,
+    the first h of them the window (h may then be traced); the arrays must then hold ``length - h``
+    steps after every trajectory's end (``pad_steps``), or a start near the end is moved.
     If no window is valid the result is garbage: check ``num_windows`` first (``random_windows`` does)."""
+    length = h if length is None else length
     counts = jnp.maximum(lengths.astype(jnp.int32) - h + 1, 0)
     cum = jnp.cumsum(counts)
     u = jax.random.randint(key, (n,), 0, jnp.maximum(cum[-1], 1))
@@ -227,7 +231,7 @@ def sample_windows(key, states, actions, lengths, h: int, n: int):
     k = u - (cum[i] - counts[i])
 
     def cut(x, ii, kk):
-        return jax.lax.dynamic_slice_in_dim(x[ii], kk, h, axis=0)
+        return jax.lax.dynamic_slice_in_dim(x[ii], kk, length, axis=0)
 
     s = jax.vmap(cut, (None, 0, 0))(states, i, k)
     a = jax.vmap(cut, (None, 0, 0))(actions, i, k)
@@ -235,6 +239,11 @@ def sample_windows(key, states, actions, lengths, h: int, n: int):
 
 
 _sample_windows_jit = jax.jit(sample_windows, static_argnums=(4, 5))
+
+
+def pad_steps(x, steps: int):
+    """``x`` (N, T, ...) with ``steps`` zero steps appended along T (for ``sample_windows(length=)``)."""
+    return x if steps == 0 else jnp.pad(x, [(0, 0), (0, steps)] + [(0, 0)] * (x.ndim - 2))
 
 
 def random_windows(key, dataset: TrajectoryDataset, h: int, n: int, *, return_index: bool = False):
@@ -247,4 +256,5 @@ def random_windows(key, dataset: TrajectoryDataset, h: int, n: int, *, return_in
     return (s, a, i, k) if return_index else (s, a)
 
 
-__all__ = ["TrajectoryDataset", "concat", "from_rollouts", "load", "sample_windows", "random_windows", "FORMAT"]
+__all__ = ["TrajectoryDataset", "concat", "from_rollouts", "load", "sample_windows", "random_windows", "pad_steps",
+           "FORMAT"]

@@ -175,14 +175,19 @@ def step_nll(config: LEPConfig, params, states, actions):
     return -log_prob(config, params, states, actions) / config.act_size
 
 
-def nll(config: LEPConfig, params, states, actions):
-    """Scalar NLL of one window (h, obs), (h, act): mean over steps and action dims, nats per dim."""
-    return jnp.mean(step_nll(config, params, states, actions))
+def nll(config: LEPConfig, params, states, actions, mask=None):
+    """Scalar NLL of one window (h, obs), (h, act): mean over steps and action dims, nats per dim.
+    ``mask`` (h,) bool: the mean over its True steps only (a shorter window padded to h; the LSTM is
+    causal, so the steps after them change nothing)."""
+    per_step = step_nll(config, params, states, actions)
+    if mask is None:
+        return jnp.mean(per_step)
+    return jnp.sum(jnp.where(mask, per_step, 0.0)) / jnp.sum(mask)
 
 
-def batch_nll(config: LEPConfig, params, states, actions):
-    """Mean ``nll`` over a batch of windows (B, h, obs), (B, h, act)."""
-    return jnp.mean(jax.vmap(lambda s, a: nll(config, params, s, a))(states, actions))
+def batch_nll(config: LEPConfig, params, states, actions, mask=None):
+    """Mean ``nll`` over a batch of windows (B, h, obs), (B, h, act); ``mask`` (h,) as in ``nll``."""
+    return jnp.mean(jax.vmap(lambda s, a: nll(config, params, s, a, mask))(states, actions))
 
 
 def sample_step(config: LEPConfig, params, carry, obs, key):

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax.lep.dataset import TrajectoryDataset, random_windows, sample_windows
+from lepjax.lep.dataset import TrajectoryDataset, pad_steps, sample_windows
 from lepjax.lep.model import LEPConfig, batch_nll, check_params, init_model
 from lepjax.optim import adam, apply_updates, chain, clip_by_global_norm, global_norm
 from lepjax.validation import positive_fields
@@ -53,28 +53,158 @@ def _split(params):
     return {k: params[k] for k in TRAINABLE}, {k: v for k, v in params.items() if k not in TRAINABLE}
 
 
-@functools.partial(jax.jit, static_argnames=("config", "tcfg", "n_steps"))
-def _chunk(config: LEPConfig, tcfg: LEPTrainConfig, n_steps: int, train_p, fixed, opt_state, key, lr, data):
+def _stack(trees):
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+def _lane(tree, j):
+    return jax.tree.map(lambda x: x[j], tree)
+
+
+def _over_lanes(f, n_lanes: int):
+    """``jax.vmap(f)`` over a leading lane axis; one lane is run without it (XLA:CPU runs a
+    size-1 vmapped LSTM step ~20 % slower, and the numbers stay the unbatched program's)."""
+    if n_lanes > 1:
+        return jax.vmap(f)
+    return lambda *args: jax.tree.map(lambda x: x[None], f(*_lane(args, 0)))
+
+
+def _window_mask(length: int, h, masked: bool):
+    """(length,) True on a window's first h steps; None when every lane's windows are ``length`` long."""
+    return jnp.arange(length) < h if masked else None
+
+
+@functools.partial(jax.jit, static_argnames=("config", "tcfg", "n_steps", "masked"))
+def _chunk(config: LEPConfig, tcfg: LEPTrainConfig, n_steps: int, masked: bool, train_p, fixed, opt_state, keys,
+           hs, lr, data):
+    """``n_steps`` Adam steps of every lane at once. train_p, fixed, opt_state: stacked over the lanes;
+    keys (lanes,): the chunk's key of each lane; hs (lanes,) int32: each lane's window length h (the
+    windows are cut ``config.h`` long, the longest h, and masked past h). Returns the updated
+    (train_p, opt_state) and the losses and gradient norms, (n_steps, lanes) each."""
     states, actions, lengths = data
     opt = chain(clip_by_global_norm(tcfg.grad_clip), adam(lr))
 
-    def loss(tp, s, a):
-        return batch_nll(config, {**fixed, **tp}, s, a)
+    def lane_step(tp, os_, fx, k, h):
+        s, a, _, _ = sample_windows(k, states, actions, lengths, h, tcfg.batch_size, length=config.h)
+        mask = _window_mask(config.h, h, masked)
+        value, grads = jax.value_and_grad(lambda p: batch_nll(config, {**fx, **p}, s, a, mask))(tp)
+        upd, os_ = opt.update(grads, os_, tp)
+        return apply_updates(tp, upd), os_, value, global_norm(grads)
 
     def step(carry, k):
         tp, os_ = carry
-        s, a, _, _ = sample_windows(k, states, actions, lengths, config.h, tcfg.batch_size)
-        value, grads = jax.value_and_grad(loss)(tp, s, a)
-        upd, os_ = opt.update(grads, os_, tp)
-        return (apply_updates(tp, upd), os_), (value, global_norm(grads))
+        tp, os_, value, gnorm = _over_lanes(lane_step, hs.shape[0])(tp, os_, fixed, k, hs)
+        return (tp, os_), (value, gnorm)
 
-    (train_p, opt_state), (losses, gnorms) = jax.lax.scan(step, (train_p, opt_state), jax.random.split(key, n_steps))
+    step_keys = jnp.swapaxes(_over_lanes(lambda k: jax.random.split(k, n_steps), hs.shape[0])(keys), 0, 1)
+    (train_p, opt_state), (losses, gnorms) = jax.lax.scan(step, (train_p, opt_state), step_keys)
     return train_p, opt_state, losses, gnorms
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
-def _eval(config, params, states, actions):
-    return batch_nll(config, params, states, actions)
+@functools.partial(jax.jit, static_argnames=("config", "n", "masked"))
+def _val_windows(config: LEPConfig, n: int, masked: bool, keys, hs, data):
+    """Each lane's ``n`` held-out windows, cut ``config.h`` long: (lanes, n, config.h, obs / act)."""
+    def one(k, h):
+        s, a, _, _ = sample_windows(k, *data, h, n, length=config.h)
+        return s, a
+    return _over_lanes(one, hs.shape[0])(keys, hs)
+
+
+@functools.partial(jax.jit, static_argnames=("config", "masked"))
+def _eval(config, masked, params, hs, states, actions):
+    """(lanes,) held-out NLL of each lane's params on its windows."""
+    return _over_lanes(lambda p, h, s, a: batch_nll(config, p, s, a, _window_mask(config.h, h, masked)),
+                       hs.shape[0])(params, hs, states, actions)
+
+
+def _check(configs, train_data, val_data):
+    """The LEP config all lanes share, with h set to the longest of theirs (the windows' cut)."""
+    if not configs or not all(isinstance(c, LEPConfig) for c in configs):
+        raise ValueError(f"train_leps: configs must be a non-empty list of LEPConfig, got {configs!r}")
+    others = {dataclasses.replace(c, h=1) for c in configs}
+    if len(others) > 1:
+        raise ValueError(f"train_leps: the LEPs trained together may differ in h only, got {configs}")
+    for name, d in (("train_data", train_data), ("val_data", val_data)):
+        if d is None and name == "val_data":
+            continue
+        if not isinstance(d, TrajectoryDataset):
+            raise ValueError(f"train_lep: {name} must be a TrajectoryDataset, got {type(d).__name__}")
+        c = configs[0]
+        if (d.obs_size, d.act_size) != (c.obs_size, c.act_size):
+            raise ValueError(
+                f"train_lep: {name} has (obs, act) sizes {(d.obs_size, d.act_size)}, the LEP config "
+                f"{(c.obs_size, c.act_size)}"
+            )
+        for h in sorted({c.h for c in configs}):
+            if d.num_windows(h) == 0:
+                raise ValueError(f"train_lep: {name} has no trajectory with h = {h} valid steps")
+    return dataclasses.replace(configs[0], h=max(c.h for c in configs))
+
+
+def train_leps(keys, configs, train_data: TrajectoryDataset, val_data: TrajectoryDataset = None,
+               tcfg: LEPTrainConfig = LEPTrainConfig(), *, init_params=None, verbose: bool = False):
+    """Train LEPs that differ only in their window length h, as lanes of one program (a GPU runs the
+    lanes in the time of the longest h alone: the steps are latency-bound). Lane j is what
+    ``train_lep(keys[j], configs[j], ...)`` trains, up to float rounding: the same initial params,
+    training windows and held-out windows, shorter windows cut as long as the longest and masked
+    past their h. Returns [(params, history)] in the order of ``configs``; each history's
+    ``seconds`` is the whole program's. ``init_params``: one params pytree per lane, or None."""
+    base = _check(configs, train_data, val_data)
+    masked = any(c.h != base.h for c in configs)
+    pad = base.h - min(c.h for c in configs)  # steps after a trajectory's end a longest-h cut may read
+    hs = jnp.asarray([c.h for c in configs], jnp.int32)
+    lane_keys = [jax.random.split(k, 3) for k in keys]  # (init, held-out windows, training) per lane
+    if init_params is None:
+        norm = train_data.norm_stats()
+        params = [init_model(k[0], c, norm) for k, c in zip(lane_keys, configs)]
+    else:
+        if len(init_params) != len(configs):
+            raise ValueError(f"train_leps: {len(init_params)} init_params for {len(configs)} configs")
+        for p, c in zip(init_params, configs):
+            check_params(p, c)
+        params = list(init_params)
+    params = _stack(params)
+    train_p, fixed = _split(params)
+    opt_state = _over_lanes(chain(clip_by_global_norm(tcfg.grad_clip), adam(tcfg.lr)).init, len(configs))(train_p)
+    data = tuple(pad_steps(x, pad) for x in train_data.jax_arrays()[:2]) + (train_data.jax_arrays()[2],)
+    lr = jnp.asarray(tcfg.lr, jnp.float32)
+    n_lanes = len(configs)
+    if val_data is not None:
+        vdata = tuple(pad_steps(x, pad) for x in val_data.jax_arrays()[:2]) + (val_data.jax_arrays()[2],)
+        vs, va = _val_windows(base, tcfg.val_windows, masked, jnp.stack([k[1] for k in lane_keys]), hs, vdata)
+        val = lambda p: np.asarray(_eval(base, masked, p, hs, vs, va), np.float64)  # noqa: E731
+    else:
+        val = lambda p: np.full(n_lanes, np.nan)  # noqa: E731
+    hist = {"step": [], "train_nll": [], "val_nll": [], "grad_norm": [], "seconds": []}
+    val0 = val(params)
+    t0 = time.perf_counter()
+    n_chunks = tcfg.steps // tcfg.eval_every
+    chunk_keys = jnp.stack([jax.random.split(k[2], n_chunks) for k in lane_keys], axis=1)  # (chunks, lanes)
+    for i in range(n_chunks):
+        train_p, opt_state, losses, gnorms = _chunk(base, tcfg, tcfg.eval_every, masked, train_p, fixed, opt_state,
+                                                    chunk_keys[i], hs, lr, data)
+        params = {**fixed, **train_p}
+        hist["step"].append((i + 1) * tcfg.eval_every)
+        hist["train_nll"].append(np.asarray(jnp.mean(losses, axis=0)))
+        hist["val_nll"].append(val(params))
+        hist["grad_norm"].append(np.asarray(jnp.mean(gnorms, axis=0)))
+        hist["seconds"].append(time.perf_counter() - t0)
+        if verbose:
+            print(f"lep step {hist['step'][-1]} (h {[c.h for c in configs]}): train nll "
+                  f"{np.round(hist['train_nll'][-1], 4)} val nll {np.round(hist['val_nll'][-1], 4)} "
+                  f"({hist['seconds'][-1]:.1f}s)")
+    out = []
+    for j in range(n_lanes):
+        h_j = {k: (np.asarray(v) if k in ("step", "seconds") else np.asarray([x[j] for x in v]))
+               for k, v in hist.items()}
+        p_j = _lane(params, j)
+        h_j["val_nll_init"] = float(val0[j])
+        h_j["norm"] = {k: np.asarray(v) for k, v in p_j["norm"].items()}
+        if not np.all(np.isfinite(h_j["train_nll"])):
+            raise FloatingPointError(f"train_lep: the training NLL of h = {configs[j].h} became non-finite: "
+                                     f"{h_j['train_nll']}")
+        out.append((p_j, h_j))
+    return out
 
 
 def train_lep(key, config: LEPConfig, train_data: TrajectoryDataset, val_data: TrajectoryDataset = None,
@@ -85,58 +215,11 @@ def train_lep(key, config: LEPConfig, train_data: TrajectoryDataset, val_data: T
     ``val_nll_init`` (before training) and ``norm`` (the normaliser used). NLLs in nats per action dim.
 
     init_params: continue from these params (their normaliser is kept); default ``init_model`` with
-    the training states' mean/std."""
+    the training states' mean/std. (``train_leps`` with one lane.)"""
     if not isinstance(config, LEPConfig):
         raise ValueError(f"train_lep: config must be an LEPConfig, got {type(config).__name__}")
-    for name, d in (("train_data", train_data), ("val_data", val_data)):
-        if d is None and name == "val_data":
-            continue
-        if not isinstance(d, TrajectoryDataset):
-            raise ValueError(f"train_lep: {name} must be a TrajectoryDataset, got {type(d).__name__}")
-        if (d.obs_size, d.act_size) != (config.obs_size, config.act_size):
-            raise ValueError(
-                f"train_lep: {name} has (obs, act) sizes {(d.obs_size, d.act_size)}, the LEP config "
-                f"{(config.obs_size, config.act_size)}"
-            )
-        if d.num_windows(config.h) == 0:
-            raise ValueError(f"train_lep: {name} has no trajectory with h = {config.h} valid steps")
-    k_init, k_val, k_train = jax.random.split(key, 3)
-    if init_params is None:
-        params = init_model(k_init, config, train_data.norm_stats())
-    else:
-        check_params(init_params, config)
-        params = init_params
-    train_p, fixed = _split(params)
-    opt_state = chain(clip_by_global_norm(tcfg.grad_clip), adam(tcfg.lr)).init(train_p)
-    data = train_data.jax_arrays()
-    lr = jnp.asarray(tcfg.lr, jnp.float32)
-    if val_data is not None:
-        vs, va = random_windows(k_val, val_data, config.h, tcfg.val_windows)
-        val = lambda p: float(_eval(config, p, vs, va))  # noqa: E731
-    else:
-        val = lambda p: float("nan")  # noqa: E731
-    hist = {"step": [], "train_nll": [], "val_nll": [], "grad_norm": [], "seconds": []}
-    val0 = val(params)
-    t0 = time.perf_counter()
-    n_chunks = tcfg.steps // tcfg.eval_every
-    for i, k in enumerate(jax.random.split(k_train, n_chunks)):
-        train_p, opt_state, losses, gnorms = _chunk(config, tcfg, tcfg.eval_every, train_p, fixed, opt_state, k, lr,
-                                                    data)
-        params = {**fixed, **train_p}
-        hist["step"].append((i + 1) * tcfg.eval_every)
-        hist["train_nll"].append(float(jnp.mean(losses)))
-        hist["val_nll"].append(val(params))
-        hist["grad_norm"].append(float(jnp.mean(gnorms)))
-        hist["seconds"].append(time.perf_counter() - t0)
-        if verbose:
-            print(f"lep step {hist['step'][-1]}: train nll {hist['train_nll'][-1]:.4f} "
-                  f"val nll {hist['val_nll'][-1]:.4f} ({hist['seconds'][-1]:.1f}s)")
-    out = {k: np.asarray(v) for k, v in hist.items()}
-    out["val_nll_init"] = val0
-    out["norm"] = {k: np.asarray(v) for k, v in params["norm"].items()}
-    if not np.all(np.isfinite(out["train_nll"])):
-        raise FloatingPointError(f"train_lep: the training NLL became non-finite: {out['train_nll']}")
-    return params, out
+    return train_leps([key], [config], train_data, val_data, tcfg, verbose=verbose,
+                      init_params=None if init_params is None else [init_params])[0]
 
 
 def summarize(history: dict) -> dict:
@@ -146,4 +229,4 @@ def summarize(history: dict) -> dict:
             "val_nll_curve": [float(v) for v in history["val_nll"]], "eval_steps": [int(s) for s in history["step"]]}
 
 
-__all__ = ["LEPTrainConfig", "train_lep", "summarize", "TRAINABLE"]
+__all__ = ["LEPTrainConfig", "train_lep", "train_leps", "summarize", "TRAINABLE"]
