@@ -134,3 +134,23 @@ def test_both_agents_are_built_on_the_loop():
     p = ppo.make_config("baselines", n_steps=8, num_envs=2, n_minibatches=2, total_steps=64, eval_every=32)
     assert (d.cycle_steps, d.cycles_per_eval, d.n_cycles, d.n_evals) == (20, 2, 4, 2)
     assert (p.cycle_steps, p.cycles_per_eval, p.n_cycles, p.n_evals) == (16, 2, 4, 2)
+
+
+def test_varying_with_batches_a_scan_carry_at_once_and_changes_nothing():
+    """``pytree.varying_with``: under vmap every array leaf (empty ones too) comes out batched with the
+    key, so a scan from a reset's constants is batched in one pass (``envs.rollout``); the values
+    are the same, and XLA folds the marks away."""
+    from lepjax.pytree import varying_with
+
+    tree = {"zero_vel": jnp.zeros(3), "empty": jnp.zeros((0, 2)), "alive": jnp.array(True), "n": 4}
+    keys = jax.random.split(jax.random.key(0), 5)
+    jax.vmap(lambda k: tree, out_axes=None)(keys)  # constants: unbatched under vmap ...
+    for name in ("zero_vel", "empty", "alive"):
+        with pytest.raises(ValueError):  # ... marked: batched
+            jax.vmap(lambda k, name=name: varying_with(tree, k)[name], out_axes=None)(keys)
+    out = jax.vmap(lambda k: varying_with(tree, k), out_axes={"zero_vel": 0, "empty": 0, "alive": 0, "n": None})(keys)
+    assert out["n"] == 4 and out["empty"].shape == (5, 0, 2)
+    np.testing.assert_array_equal(out["zero_vel"], np.zeros((5, 3)))
+    assert bool(jnp.all(out["alive"]))
+    hlo = jax.jit(lambda k, x: varying_with(x, k)).lower(keys[0], jnp.arange(3.0)).compile().as_text()
+    assert " select(" not in hlo and " compare(" not in hlo, hlo

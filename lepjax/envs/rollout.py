@@ -2,6 +2,8 @@
 import jax
 import jax.numpy as jnp
 
+from lepjax.pytree import varying_with
+
 
 def rollout(env, policy, key, params, policy_state=None, length=None):
     """Run ``policy`` on ``env`` for ``length`` (default ``env.episode_length``) control steps.
@@ -26,7 +28,8 @@ def rollout(env, policy, key, params, policy_state=None, length=None):
         return (obs2, s2, ps, alive & ~done), out
 
     keys = jax.random.split(k_steps, length)
-    _, out = jax.lax.scan(body, (obs0, s0, policy_state, jnp.array(True)), (keys, jnp.arange(length)))
+    carry = varying_with((obs0, s0, policy_state, jnp.array(True)), key)  # batched at once under vmap
+    _, out = jax.lax.scan(body, carry, (keys, jnp.arange(length)))
     out["obs"] = jnp.concatenate([obs0[None], out["obs"]], axis=0)
     info = out.pop("info")
     out.update(info)
