@@ -62,17 +62,21 @@ def fit(mode: str, hs, args) -> dict:
 
 
 def main(argv=None):
+    from lepjax.cli import positive_int  # (argparse type: one line for a bad value)
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--hs", type=int, nargs="+", default=[10, 25, 50, 100], help="window lengths (paper's)")
-    ap.add_argument("--steps", type=int, default=1000, help="Adam steps per LEP (paper: 20 000)")
-    ap.add_argument("--eval-every", type=int, default=250, help="steps per chunk (paper: 500)")
-    ap.add_argument("--batch", type=int, default=64, help="windows per step (paper: 64)")
-    ap.add_argument("--hidden", type=int, default=128, help="LSTM units (paper preset: 128)")
-    ap.add_argument("--trajectories", type=int, default=400, help="training trajectories")
+    ap.add_argument("--hs", type=positive_int, nargs="+", default=[10, 25, 50, 100], help="window lengths (paper's)")
+    ap.add_argument("--steps", type=positive_int, default=1000, help="Adam steps per LEP (paper: 20 000)")
+    ap.add_argument("--eval-every", type=positive_int, default=250, help="steps per chunk (paper: 500)")
+    ap.add_argument("--batch", type=positive_int, default=64, help="windows per step (paper: 64)")
+    ap.add_argument("--hidden", type=positive_int, default=128, help="LSTM units (paper preset: 128)")
+    ap.add_argument("--trajectories", type=positive_int, default=400, help="training trajectories")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     args = ap.parse_args(argv)
     if args.steps % args.eval_every or args.steps <= args.eval_every:
         sys.exit(f"bench_lep_fit: --steps {args.steps} must be a multiple of --eval-every {args.eval_every} above it")
+    if max(args.hs) > TRAJ_STEPS:
+        sys.exit(f"bench_lep_fit: --hs {max(args.hs)}: the synthetic trajectories are {TRAJ_STEPS} steps long")
     if args.json is not None and not args.json.parent.is_dir():
         sys.exit(f"bench_lep_fit: --json {args.json}: no folder {args.json.parent}")
     import jax
