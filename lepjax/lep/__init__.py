@@ -4,6 +4,7 @@
   train, held = data.split(key, 0.1)                                     # by trajectory
   config = lep.LEPConfig(obs_size=..., act_size=..., h=20)               # one LSTM layer, 128 units
   params, history = lep.train_lep(key, config, train, held, lep.LEPTrainConfig(steps=5000))
+  [(p10, h10), (p25, h25)] = lep.train_leps(keys, [config_h10, config_h25], train, held)  # one program
   lep.save_lep(path, params, config, {**data.provenance, "training": lep.summarize(history)})
   model = lep.load_lep(path, env=env)                                    # ValueError on a size mismatch
   noise = lep.make_lep_noise(model.config)                               # a lepjax.exploration.NoiseProcess
