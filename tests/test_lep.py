@@ -104,6 +104,8 @@ def test_leps_of_several_h_train_together_as_each_alone():
     assert len({round(float(h["val_nll"][-1]), 3) for _, h in together}) == 3  # three different LEPs
     with pytest.raises(ValueError, match="differ in h only"):
         lep.train_leps(keys[:2], [cfgs[0], lep.LEPConfig(2, 2, 6, hidden=16)], train, val, tcfg)
+    with pytest.raises(ValueError, match="2 keys for 3 configs"):
+        lep.train_leps(keys[:2], cfgs, train, val, tcfg)
 
 
 def test_model_shapes_nll_units_and_log_std_clip():

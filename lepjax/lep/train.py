@@ -9,6 +9,9 @@ whole validation curve. The input normaliser (mean/std of the training states) i
 training and is not trained.
 
 The learning rate is an argument of the jitted chunk (an array), so changing it does not recompile.
+``train_leps`` trains LEPs that differ only in h as lanes of one such program (``vmap``): each lane's
+windows are cut as long as the longest h and its loss masked past its own h, so lane j trains what
+``train_lep`` trains alone, up to float rounding; ``train_lep`` is its one-lane case.
 """
 import dataclasses
 import functools
@@ -101,8 +104,8 @@ def _chunk(config: LEPConfig, tcfg: LEPTrainConfig, n_steps: int, masked: bool, 
     return train_p, opt_state, losses, gnorms
 
 
-@functools.partial(jax.jit, static_argnames=("config", "n", "masked"))
-def _val_windows(config: LEPConfig, n: int, masked: bool, keys, hs, data):
+@functools.partial(jax.jit, static_argnames=("config", "n"))
+def _val_windows(config: LEPConfig, n: int, keys, hs, data):
     """Each lane's ``n`` held-out windows, cut ``config.h`` long: (lanes, n, config.h, obs / act)."""
     def one(k, h):
         s, a, _, _ = sample_windows(k, *data, h, n, length=config.h)
@@ -150,6 +153,8 @@ def train_leps(keys, configs, train_data: TrajectoryDataset, val_data: Trajector
     past their h. Returns [(params, history)] in the order of ``configs``; each history's
     ``seconds`` is the whole program's. ``init_params``: one params pytree per lane, or None."""
     base = _check(configs, train_data, val_data)
+    if len(keys) != len(configs):
+        raise ValueError(f"train_leps: {len(keys)} keys for {len(configs)} configs (one key per LEP)")
     masked = any(c.h != base.h for c in configs)
     pad = base.h - min(c.h for c in configs)  # steps after a trajectory's end a longest-h cut may read
     hs = jnp.asarray([c.h for c in configs], jnp.int32)
@@ -171,7 +176,7 @@ def train_leps(keys, configs, train_data: TrajectoryDataset, val_data: Trajector
     n_lanes = len(configs)
     if val_data is not None:
         vdata = tuple(pad_steps(x, pad) for x in val_data.jax_arrays()[:2]) + (val_data.jax_arrays()[2],)
-        vs, va = _val_windows(base, tcfg.val_windows, masked, jnp.stack([k[1] for k in lane_keys]), hs, vdata)
+        vs, va = _val_windows(base, tcfg.val_windows, jnp.stack([k[1] for k in lane_keys]), hs, vdata)
         val = lambda p: np.asarray(_eval(base, masked, p, hs, vs, va), np.float64)  # noqa: E731
     else:
         val = lambda p: np.full(n_lanes, np.nan)  # noqa: E731
@@ -190,9 +195,9 @@ def train_leps(keys, configs, train_data: TrajectoryDataset, val_data: Trajector
         hist["grad_norm"].append(np.asarray(jnp.mean(gnorms, axis=0)))
         hist["seconds"].append(time.perf_counter() - t0)
         if verbose:
-            print(f"lep step {hist['step'][-1]} (h {[c.h for c in configs]}): train nll "
-                  f"{np.round(hist['train_nll'][-1], 4)} val nll {np.round(hist['val_nll'][-1], 4)} "
-                  f"({hist['seconds'][-1]:.1f}s)")
+            nlls = lambda v: " ".join(f"{x:.4f}" for x in v)  # noqa: E731  (one per lane)
+            print(f"lep step {hist['step'][-1]} (h {' '.join(str(c.h) for c in configs)}): train nll "
+                  f"{nlls(hist['train_nll'][-1])} val nll {nlls(hist['val_nll'][-1])} ({hist['seconds'][-1]:.1f}s)")
     out = []
     for j in range(n_lanes):
         h_j = {k: (np.asarray(v) if k in ("step", "seconds") else np.asarray([x[j] for x in v]))
