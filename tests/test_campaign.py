@@ -124,6 +124,13 @@ def test_ctrl_c_while_claiming_leaves_no_claim(tmp_path, monkeypatch):
     time.sleep(0.3)
     assert not (tmp_path / "a" / "u.json").exists()
     held.release()
+    stalled = claims.claim(tmp_path / "a", "v", "worker-a")
+    info = dict(stalled.info, worker="worker-b")  # worker-b took it over while worker-a's beats stalled
+    (tmp_path / "a" / "v.json").write_text(json.dumps(info))
+    time.sleep(0.3)
+    assert claims.read(tmp_path / "a", "v")["worker"] == "worker-b"  # worker-a's beats leave it alone
+    stalled.release()
+    assert claims.read(tmp_path / "a", "v")["worker"] == "worker-b"
 
 
 def test_unit_dir_is_all_or_nothing(tmp_path):

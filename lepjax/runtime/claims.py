@@ -46,8 +46,8 @@ class Claim:
 
     def _beat(self):
         while not self._stop.wait(HEARTBEAT_S):
-            if not self.path.exists():  # freed (or taken over once expired): never bring it back
-                return
+            if (read(self.path.parent, self.path.stem) or {}).get("worker") != self.info["worker"]:
+                return  # freed, or taken over by another worker once expired: never write over that
             self.info["heartbeat"] = time.time()
             tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex[:6]}")
             try:
