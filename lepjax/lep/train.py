@@ -196,8 +196,9 @@ def train_leps(keys, configs, train_data: TrajectoryDataset, val_data: Trajector
         hist["seconds"].append(time.perf_counter() - t0)
         if verbose:
             nlls = lambda v: " ".join(f"{x:.4f}" for x in v)  # noqa: E731  (one per lane)
-            print(f"lep step {hist['step'][-1]} (h {' '.join(str(c.h) for c in configs)}): train nll "
-                  f"{nlls(hist['train_nll'][-1])} val nll {nlls(hist['val_nll'][-1])} ({hist['seconds'][-1]:.1f}s)")
+            lanes = f" (h {' '.join(str(c.h) for c in configs)})" if n_lanes > 1 else ""
+            print(f"lep step {hist['step'][-1]}{lanes}: train nll {nlls(hist['train_nll'][-1])} "
+                  f"val nll {nlls(hist['val_nll'][-1])} ({hist['seconds'][-1]:.1f}s)")
     out = []
     for j in range(n_lanes):
         h_j = {k: (np.asarray(v) if k in ("step", "seconds") else np.asarray([x[j] for x in v]))
