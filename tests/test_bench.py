@@ -125,7 +125,7 @@ def test_profile_iteration_cases_parse_or_name_the_bad_one():
             parse(bad)
 
 
-def test_bench_lep_fit_times_both_fits_and_refuses_a_bad_chunk(tmp_path, capsys):
+def test_bench_lep_fit_times_both_fits_and_refuses_a_bad_chunk(tmp_path):
     """``bench_lep_fit``: rows for one program per h and for all h in one program (whose LEPs agree to
     float rounding), then their ratio; a step count that is no multiple of a chunk is one line."""
     mod = _bench_script("bench_lep_fit")

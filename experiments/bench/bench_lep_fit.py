@@ -6,8 +6,8 @@ An LEP unit trains one LEP per window length h (paper preset: h = 10, 25, 50, 10
 ``lep.train_leps`` of all of them at once (shorter windows cut as long as the longest and masked), on
 synthetic trajectories of the KUKA sizes (17-dim states, 7-dim actions). The process starts with a
 fresh persistent compilation cache and the modes share no program, so each mode's wall time includes
-its compilations, as a unit's does; the steady rate is the seconds per Adam step of the chunks after the first. Prints one JSON row per mode
-and the ratio together / one by one.
+its compilations, as a unit's does; the steady rate is the seconds per Adam step of the chunks after
+the first. Prints one JSON row per mode and the ratio together / one by one.
 
     python experiments/bench/bench_lep_fit.py                      # paper sizes, 1 000 steps
     python experiments/bench/bench_lep_fit.py --steps 2000 --json /tmp/lep_fit.json
@@ -80,6 +80,7 @@ def main(argv=None):
     if args.json is not None and not args.json.parent.is_dir():
         sys.exit(f"bench_lep_fit: --json {args.json}: no folder {args.json.parent}")
     import jax
+    from lepjax.io import atomic_write_text
 
     rows = []
     for mode in ("one_by_one", "together"):
@@ -91,7 +92,7 @@ def main(argv=None):
              "steady_ratio_together": rows[1]["steady_s_per_step"] / rows[0]["steady_s_per_step"]}
     print(json.dumps(ratio), flush=True)
     if args.json is not None:
-        args.json.write_text(json.dumps(rows + [ratio], indent=1) + "\n")
+        atomic_write_text(args.json, json.dumps(rows + [ratio], indent=1) + "\n")
 
 
 if __name__ == "__main__":

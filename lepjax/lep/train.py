@@ -171,11 +171,13 @@ def train_leps(keys, configs, train_data: TrajectoryDataset, val_data: Trajector
     params = _stack(params)
     train_p, fixed = _split(params)
     opt_state = _over_lanes(chain(clip_by_global_norm(tcfg.grad_clip), adam(tcfg.lr)).init, len(configs))(train_p)
-    data = tuple(pad_steps(x, pad) for x in train_data.jax_arrays()[:2]) + (train_data.jax_arrays()[2],)
+    states, actions, lengths = train_data.jax_arrays()
+    data = (pad_steps(states, pad), pad_steps(actions, pad), lengths)
     lr = jnp.asarray(tcfg.lr, jnp.float32)
     n_lanes = len(configs)
     if val_data is not None:
-        vdata = tuple(pad_steps(x, pad) for x in val_data.jax_arrays()[:2]) + (val_data.jax_arrays()[2],)
+        v_states, v_actions, v_lengths = val_data.jax_arrays()
+        vdata = (pad_steps(v_states, pad), pad_steps(v_actions, pad), v_lengths)
         vs, va = _val_windows(base, tcfg.val_windows, jnp.stack([k[1] for k in lane_keys]), hs, vdata)
         val = lambda p: np.asarray(_eval(base, masked, p, hs, vs, va), np.float64)  # noqa: E731
     else:
