@@ -94,6 +94,8 @@ def test_claims_are_exclusive_and_expire(tmp_path):
     (tmp_path / "u.json").write_text(json.dumps(info))
     b = claims.claim(tmp_path, "u", "worker-b")
     assert b is not None and claims.read(tmp_path, "u")["worker"] == "worker-b"
+    (tmp_path / "w.json").write_text("")  # a claim its worker is still writing: not taken over
+    assert claims.claim(tmp_path, "w", "worker-a") is None
     a.release()  # the dead worker's late release does not drop b's claim
     assert claims.read(tmp_path, "u")["worker"] == "worker-b"
     b.release()

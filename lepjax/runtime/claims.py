@@ -84,7 +84,13 @@ def claim(folder, name: str, worker: str, ttl_s: float = CLAIM_TTL_S):
             fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:
             held = read(folder, name)
-            if held is not None and not expired(held, ttl_s):
+            if held is None:  # unreadable: still being written by its claimer, unless it is ttl_s old
+                try:
+                    if time.time() - path.stat().st_mtime <= ttl_s:
+                        return None
+                except OSError:  # freed meanwhile: try again
+                    continue
+            elif not expired(held, ttl_s):
                 return None
             try:  # take over an expired (or unreadable) claim: one racing worker wins the rename
                 os.rename(path, folder / f".expired-{name}-{uuid.uuid4().hex[:6]}.json")
