@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lepjax.experiments import campaign, collect, configs
+from lepjax.experiments import campaign, collect, configs, costs
 from lepjax.experiments import lanes as LN
 from lepjax.runtime import claims, records
 
@@ -38,7 +38,7 @@ def test_paper_plan_units_and_lanes():
     assert all(u.est_s <= configs.UNIT_MINUTES * 60 for u in units)
     for u in units:  # memory: every DDPG unit's replay fits the unit budget
         if u.kind == "train" and u.program != "ppo":
-            assert len(u.lanes) * campaign._bytes_per_lane(cfg, cfg.total_steps) <= cfg.unit_memory_gib * 2**30
+            assert len(u.lanes) * costs.bytes_per_lane(cfg, cfg.total_steps) <= cfg.unit_memory_gib * 2**30
 
 
 def test_paper3_plan_contains_paper_units_unchanged():
@@ -372,7 +372,7 @@ def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
         assert "H100" in rec["device"] or "H200" in rec["device"], rec["device"]
         est = by_name[name].est_s
         if rec["kind"] == "lep":  # its LEPs in one program, or (recorded before) one program per h
-            est = campaign.lep_estimate_s(cfg, together=rec["counts"].get("lep_fit") == "together")
+            est = costs.lep_estimate_s(cfg, together=rec["counts"].get("lep_fit") == "together")
         assert abs(est - rec["wall_s"]) <= 0.15 * rec["wall_s"], (name, est, rec["wall_s"])
 
 

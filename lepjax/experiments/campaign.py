@@ -20,7 +20,7 @@ order), the independent ones after them. These hold the *base* lanes: seed 0 of 
 methods beyond the paper go to units of their own (``more_noise``, ``param_noise``, ``more_ppo``,
 ``more_lep``, ``lillicrap_noise``, ``lillicrap_lep``), so ``paper3``'s plan contains ``paper``'s units
 unchanged and a results folder holds both. A pool of lanes bigger than a unit may be (memory:
-``unit_memory_gib``; time: ``configs.UNIT_MINUTES`` by ``estimate_s``; or ``unit_lanes``) is cut into
+``unit_memory_gib``; time: ``configs.UNIT_MINUTES`` by ``costs.estimate_s``; or ``unit_lanes``) is cut into
 equal units ``name.0``, ``name.1``, ...
 
 The results folder: ``units/<name>/`` (one per finished unit: ``record.json`` with its digest, inputs,
@@ -38,9 +38,9 @@ from pathlib import Path
 
 import jax
 
-from lepjax import replay
 from lepjax import validation as V
 from lepjax.experiments import configs as K
+from lepjax.experiments import costs
 from lepjax.experiments import lanes as LN
 from lepjax.experiments import units as U
 from lepjax.runtime import claims, records
@@ -51,86 +51,20 @@ AHEAD = 2
 """Train units set up and compiled in the background while one runs (ours: two keep XLA busy on a
 2-core CPU through a short LEP unit, and cost a GPU host nothing)."""
 
-# ---- the cost model behind ``estimate_s`` (GPU seconds on one H100 / H200; BENCHMARKS.md "The campaign")
-GPU_COST = {
-    "env_floor_s": 1.7e-3,  # one control step of a small batch (H200 probe, shipped physics, B = 32)
-    "env_rate": 3.6e6,  # control steps/s of a large batch (H100, force:contact, B = 16 384)
-    "grad_s": 1.83e-3,  # one DDPG gradient step (H200, paper noise.0: 18.25 s per chunk of 3 200 env + 6 400 grad steps, 400 lanes)
-    "ppo_grad_s": 1.0e-3,  # one PPO minibatch step (fits H200 paper ppo: 284 s trained against 286 s modelled)
-    "lstm_factor": 1.15,  # DDPG + LEP against DDPG per env step (CPU: 12-13 %, bench_train)
-    "lep_data_s": 55.0,  # selecting and rolling out a source unit's policies (H200 paper lep1: 54 s)
-    "lep_compile_s": 25.0,  # the LEP program (H200 paper lep1, one LEP per program: 38 / 30 / 46 / 84 s for h = 10 / 25 / 50 / 100)
-    "lep_step_s_per_h": 2.9e-5,  # LEP training: seconds per gradient step and window step of the longest h
-    # (the same fit; the LEPs of all h train as lanes of one program, latency-bound: the longest h's time)
-    "compile_s": 90.0,  # a DDPG unit's programs (H200: 85 s from the persistent cache; cold 6 min, compiled ahead)
-    "ppo_compile_s": 36.0,  # a PPO unit's programs (H200 paper ppo: 36 s)
-}
-
-
-def _bytes_per_lane(config: K.CampaignConfig, steps: int) -> float:
-    """The train state of one DDPG lane, dominated by its replay ring (``lepjax.replay``)."""
-    cap = config.replay_capacity(steps)
-    per = replay.bytes_per_transition(17, 7, config.replay_dtype)
-    final = cap // 300 * 17 * (2 if config.replay_dtype == "float16" else 4)
-    return cap * per + final + 4 * 2**20  # + networks, optimisers, env states (ours: a few MiB)
-
-
-def lep_estimate_s(config: K.CampaignConfig, together: bool = True) -> float:
-    """Estimated seconds of an LEP unit on one H100: its LEPs (one per h) trained as lanes of one
-    program (``together``, as ``units.run_lep`` does on a GPU), or one program after another (records
-    with ``lep_fit`` "one_by_one", and those from before it was recorded)."""
-    g, hs = GPU_COST, config.lep_hs()
-    fits = [max(hs)] if together else hs
-    return g["lep_data_s"] + sum(g["lep_compile_s"] + config.lep_steps * h * g["lep_step_s_per_h"] for h in fits)
-
-
-def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, steps: int) -> float:
-    """Estimated seconds of a unit on one H100, compilation included (``GPU_COST``)."""
-    g = GPU_COST
-    if kind == "lep":
-        return lep_estimate_s(config)
-    E = config.ppo_num_envs if program == "ppo" else config.ddpg_num_envs
-    t_env = lambda b: max(g["env_floor_s"], b / g["env_rate"])  # noqa: E731
-    n_env = steps / E
-    evals = (steps / config.eval_every) * 500 * t_env(n_lanes * config.eval_episodes)
-    if program == "ppo":
-        updates = steps / (config.ppo_n_steps * E)
-        grad = updates * config.ppo_epochs * config.ppo_minibatches * g["ppo_grad_s"]
-        return g["ppo_compile_s"] + n_env * t_env(n_lanes * E) + grad + evals
-    grad = steps / (100 * E) * config.ddpg_train_steps * g["grad_s"]
-    env = n_env * t_env(n_lanes * E) * (g["lstm_factor"] if program == "lep" else 1.0)
-    return g["compile_s"] + env + grad + evals
-
-
-def max_lanes(config: K.CampaignConfig, program: str, steps: int) -> int:
-    """Most lanes one train unit may hold: memory (DDPG), the time budget, and ``unit_lanes``."""
-    cap = config.unit_lanes or 1 << 30
-    if program != "ppo":
-        cap = min(cap, int(config.unit_memory_gib * 2**30 // _bytes_per_lane(config, steps)))
-    lo, hi = 1, max(cap, 1)
-    while lo < hi:  # the most lanes within UNIT_MINUTES (estimate_s grows with the lanes)
-        mid = (lo + hi + 1) // 2
-        if estimate_s(config, "train", program, mid, steps) <= K.UNIT_MINUTES * 60:
-            lo = mid
-        else:
-            hi = mid - 1
-    return max(lo, 1)
-
-
 def _pack(config, name, program, lanes, deps) -> list:
-    """``lanes`` as units of at most ``max_lanes`` each, equal in size, grouped by steps and preset."""
+    """``lanes`` as units of at most ``costs.max_lanes`` each, equal in size, grouped by steps and preset."""
     groups = {}
     for ln in lanes:
         groups.setdefault((LN.steps_of(config, ln), ln.agent), []).append(ln)
     out = []
     for (steps, _), pool in groups.items():
-        k = -(-len(pool) // max_lanes(config, program, steps))
+        k = -(-len(pool) // costs.max_lanes(config, program, steps))
         size = -(-len(pool) // k)
         for j in range(k):
             part = tuple(pool[j * size:(j + 1) * size])
             nm = name if k == 1 and len(groups) == 1 else f"{name}.{len(out)}"
             out.append(U.Unit(nm, "train", program, part, tuple(deps),
-                              estimate_s(config, "train", program, len(part), steps)))
+                              costs.estimate_s(config, "train", program, len(part), steps)))
     return out
 
 
@@ -154,12 +88,12 @@ def plan(config: K.CampaignConfig) -> list:
                    + [ln for ln in pipe if ln.method == "ppo"], ())
     ppo_units = [u.name for u in units if u.program == "ppo" and any(ln.is_pipeline for ln in u.lanes)]
     if LN.needs_lep1(config):
-        units.append(U.Unit(p + "lep1", "lep", "lep1", (), tuple(ppo_units), estimate_s(config, "lep", "lep1", 0, 0)))
+        units.append(U.Unit(p + "lep1", "lep", "lep1", (), tuple(ppo_units), costs.estimate_s(config, "lep", "lep1", 0, 0)))
     lep1_lanes = [ln for ln in pipe if ln.method == "lep"] + pick(lambda ln: base(ln) and ln.lep == "lep1")
     units += _pack(config, p + "lep1_ddpg", "lep", lep1_lanes, (p + "lep1",))
     lep1_ddpg = [u.name for u in units if u.program == "lep" and any(ln.is_pipeline for ln in u.lanes)]
     if LN.needs_lep2(config):
-        units.append(U.Unit(p + "lep2", "lep", "lep2", (), tuple(lep1_ddpg), estimate_s(config, "lep", "lep2", 0, 0)))
+        units.append(U.Unit(p + "lep2", "lep", "lep2", (), tuple(lep1_ddpg), costs.estimate_s(config, "lep", "lep2", 0, 0)))
     units += _pack(config, p + "lep2_ddpg", "lep", pick(lambda ln: base(ln) and ln.lep == "lep2"), (p + "lep2",))
     # beyond the base lanes: other seeds, the methods beyond the paper, the Lillicrap preset
     extra = lambda ln: not base(ln)  # noqa: E731
@@ -531,4 +465,4 @@ def resolve_config(results, preset: str = None, pairs=()) -> K.CampaignConfig:
 
 
 
-__all__ = ["resolve_config", "recorded_configs", "config_key", "plan", "status", "status_table", "run", "check_folder", "estimate_s", "max_lanes", "GPU_COST", "default_parallel_units"]
+__all__ = ["resolve_config", "recorded_configs", "config_key", "plan", "status", "status_table", "run", "check_folder", "default_parallel_units"]

@@ -47,7 +47,7 @@ class Unit:
     """name; kind "train" or "lep"; program (train: "noise", "lep", "param_noise", "ppo"; lep: "lep1",
     "lep2"); lanes: train lanes (a tuple of ``Lane``); deps: names of the units whose outputs it reads
     (lep: the train units holding its policies; train "lep": the LEP units); est_s: estimated GPU
-    seconds (``campaign.estimate_s``); digest: of its spec and its inputs' digests (set by the plan)."""
+    seconds (``costs.estimate_s``); digest: of its spec and its inputs' digests (set by the plan)."""
 
     name: str
     kind: str

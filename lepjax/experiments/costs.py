@@ -1,0 +1,77 @@
+"""The campaign's cost model: estimated GPU seconds of a unit, and how many lanes one may hold.
+
+  costs.estimate_s(cfg, "train", "noise", 400, cfg.total_steps)   # one H100, compilation included
+  costs.max_lanes(cfg, "noise", cfg.total_steps)                  # memory and UNIT_MINUTES bound
+
+``GPU_COST`` holds the measured rates it is built from, each with the run it was fitted to
+(BENCHMARKS.md "The campaign"); ``lepjax bench runs`` sets the estimates beside the measured walls.
+"""
+from lepjax import replay
+from lepjax.experiments import configs as K
+
+GPU_COST = {
+    "env_floor_s": 1.7e-3,  # one control step of a small batch (H200 probe, shipped physics, B = 32)
+    "env_rate": 3.6e6,  # control steps/s of a large batch (H100, force:contact, B = 16 384)
+    "grad_s": 1.83e-3,  # one DDPG gradient step (H200, paper noise.0: 18.25 s per chunk of 3 200 env + 6 400 grad steps, 400 lanes)
+    "ppo_grad_s": 1.0e-3,  # one PPO minibatch step (fits H200 paper ppo: 284 s trained against 286 s modelled)
+    "lstm_factor": 1.15,  # DDPG + LEP against DDPG per env step (CPU: 12-13 %, bench_train)
+    "lep_data_s": 55.0,  # selecting and rolling out a source unit's policies (H200 paper lep1: 54 s)
+    "lep_compile_s": 25.0,  # the LEP program (H200 paper lep1, one LEP per program: 38 / 30 / 46 / 84 s for h = 10 / 25 / 50 / 100)
+    "lep_step_s_per_h": 2.9e-5,  # LEP training: seconds per gradient step and window step of the longest h
+    # (the same fit; the LEPs of all h train as lanes of one program, latency-bound: the longest h's time)
+    "compile_s": 90.0,  # a DDPG unit's programs (H200: 85 s from the persistent cache; cold 6 min, compiled ahead)
+    "ppo_compile_s": 36.0,  # a PPO unit's programs (H200 paper ppo: 36 s)
+}
+
+
+def bytes_per_lane(config: K.CampaignConfig, steps: int) -> float:
+    """The train state of one DDPG lane, dominated by its replay ring (``lepjax.replay``)."""
+    cap = config.replay_capacity(steps)
+    per = replay.bytes_per_transition(17, 7, config.replay_dtype)
+    final = cap // 300 * 17 * (2 if config.replay_dtype == "float16" else 4)
+    return cap * per + final + 4 * 2**20  # + networks, optimisers, env states (ours: a few MiB)
+
+
+def lep_estimate_s(config: K.CampaignConfig, together: bool = True) -> float:
+    """Estimated seconds of an LEP unit on one H100: its LEPs (one per h) trained as lanes of one
+    program (``together``, as ``units.run_lep`` does on a GPU), or one program after another (records
+    with ``lep_fit`` "one_by_one", and those from before it was recorded)."""
+    g, hs = GPU_COST, config.lep_hs()
+    fits = [max(hs)] if together else hs
+    return g["lep_data_s"] + sum(g["lep_compile_s"] + config.lep_steps * h * g["lep_step_s_per_h"] for h in fits)
+
+
+def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, steps: int) -> float:
+    """Estimated seconds of a unit on one H100, compilation included (``GPU_COST``)."""
+    g = GPU_COST
+    if kind == "lep":
+        return lep_estimate_s(config)
+    E = config.ppo_num_envs if program == "ppo" else config.ddpg_num_envs
+    t_env = lambda b: max(g["env_floor_s"], b / g["env_rate"])  # noqa: E731
+    n_env = steps / E
+    evals = (steps / config.eval_every) * 500 * t_env(n_lanes * config.eval_episodes)
+    if program == "ppo":
+        updates = steps / (config.ppo_n_steps * E)
+        grad = updates * config.ppo_epochs * config.ppo_minibatches * g["ppo_grad_s"]
+        return g["ppo_compile_s"] + n_env * t_env(n_lanes * E) + grad + evals
+    grad = steps / (100 * E) * config.ddpg_train_steps * g["grad_s"]
+    env = n_env * t_env(n_lanes * E) * (g["lstm_factor"] if program == "lep" else 1.0)
+    return g["compile_s"] + env + grad + evals
+
+
+def max_lanes(config: K.CampaignConfig, program: str, steps: int) -> int:
+    """Most lanes one train unit may hold: memory (DDPG), the time budget, and ``unit_lanes``."""
+    cap = config.unit_lanes or 1 << 30
+    if program != "ppo":
+        cap = min(cap, int(config.unit_memory_gib * 2**30 // bytes_per_lane(config, steps)))
+    lo, hi = 1, max(cap, 1)
+    while lo < hi:  # the most lanes within UNIT_MINUTES (estimate_s grows with the lanes)
+        mid = (lo + hi + 1) // 2
+        if estimate_s(config, "train", program, mid, steps) <= K.UNIT_MINUTES * 60:
+            lo = mid
+        else:
+            hi = mid - 1
+    return max(lo, 1)
+
+
+__all__ = ["GPU_COST", "bytes_per_lane", "lep_estimate_s", "estimate_s", "max_lanes"]
