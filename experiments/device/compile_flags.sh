@@ -15,14 +15,16 @@
 #
 # Environment: PRESET (default paper), RUN_CHUNKS (default 3), LIMIT_S (seconds each process may take,
 # default 540), DEFAULT_LIMIT_S (the default-flags compile's, default 330: past it, the answer is
-# "longer", and the chunk runs may start).
+# "longer", and the chunk runs may start), CACHE_autotune0 (an empty folder for autotune0's compilation
+# cache, to be packed by `campaign.sh cache` for the next machine: the worker's flags are the same).
 UNIT=${1:-noise.0}; PRESET=${PRESET:-paper}; RUN_CHUNKS=${RUN_CHUNKS:-3}; LIMIT_S=${LIMIT_S:-540}
 DEFAULT_LIMIT_S=${DEFAULT_LIMIT_S:-330}; OUT=${OUT:?the folder whose files come back}
 source experiments/device/gpu_env.sh  # the carried wheels, the GPU's name
 CMD_TYPES=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,DYNAMIC_SLICE_FUSION  # XLA's default command buffers
 TURN=$(mktemp -d)  # <name>.done once a process has finished
-bench() {  # name, seconds, XLA_FLAGS, extra arguments
-  XLA_FLAGS=$3 LEPJAX_CACHE_DIR=$(mktemp -d) timeout "$2" \
+bench() {  # name, seconds, XLA_FLAGS, extra arguments; CACHE_<name> a cache folder to use instead of a fresh one
+  local cache=CACHE_$1; cache=${!cache:-$(mktemp -d)}
+  XLA_FLAGS=$3 LEPJAX_CACHE_DIR=$cache timeout "$2" \
     python3 experiments/bench/bench_compile.py --preset "$PRESET" --units "$UNIT" "${@:4}" 2> "$OUT/$1.err" \
     | tee "$OUT/$1.jsonl"
   touch "$TURN/$1.done"

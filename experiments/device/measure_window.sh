@@ -9,10 +9,14 @@
 #   3. beside 2, the GPU's kernels per env step and per gradient step (profile_iteration.py
 #      --compile-only, autotuning off).
 # Steps 1 and 3 are probe_beside_worker.sh's, which a campaign window runs beside its worker.
-# Files come back under $OUT: probe_large.log (its rows as JSON), compile_flags' <name>.jsonl and
-# <name>.err.tail, kernels.json, kernels.log.
+# Files come back under $OUT (7, of the 8 a call may return): probe_large.log (its rows as JSON),
+# compile_flags' <name>.jsonl, their stderr tails in err_tails.log, kernels.json, kernels.log. The
+# probe's LEP fit (its step 3) is left out: too long for this window; an LEP unit records it.
 #
 #   run(carry=[".whl"], timeout_s=600): bash experiments/device/measure_window.sh noise.0
+#   run(timeout_s=60):                  bash experiments/device/campaign.sh cache experiments/results/paper
+# (the second at once, on the warm machine: autotune0 compiled the unit's programs into .jax_cache with
+# the worker's flags, --xla_gpu_autotune_level=0; keep the parts in .gpu_cache/ for the next start)
 #
 # Environment: CALL_LIMIT_S (the whole call, default 580), BATCHES (step 1, default "6400 12800 25600"),
 # DEFAULT_LIMIT_S (the default-flags compile's seconds, default 3/5 of what is left; 1 leaves it out,
@@ -22,10 +26,13 @@ OUT=${OUT:?the folder whose files come back}
 T0=$(date +%s)
 left() { echo $(( CALL_LIMIT_S - ($(date +%s) - T0) - ${1:-0} )); }
 source experiments/device/gpu_env.sh  # the carried wheels, the GPU's name
-BATCHES="$BATCHES" CASES= TAG=alone bash experiments/device/probe_beside_worker.sh > "$OUT/probe_large.log" 2>&1  # 1, alone on the GPU
+BATCHES="$BATCHES" CASES= LEP_FIT_STEPS= TAG=alone bash experiments/device/probe_beside_worker.sh > "$OUT/probe_large.log" 2>&1  # 1, alone on the GPU
 tail -4 "$OUT/probe_large.log"
-(BATCHES= KERNELS_JSON="$OUT/kernels.json" XLA_FLAGS=--xla_gpu_autotune_level=0 timeout "$(left 20)" \
+(BATCHES= LEP_FIT_STEPS= KERNELS_JSON="$OUT/kernels.json" XLA_FLAGS=--xla_gpu_autotune_level=0 timeout "$(left 20)" \
   bash experiments/device/probe_beside_worker.sh > "$OUT/kernels.log" 2>&1) &  # 3
+KEEP=${LEPJAX_CACHE_DIR:-$PWD/.jax_cache}  # autotune0's programs are the worker's: keep them (cold: only if empty)
+[ -z "$(ls -A "$KEEP" 2>/dev/null)" ] && mkdir -p "$KEEP" && export CACHE_autotune0=$KEEP
 LIMIT_S=$(left 10) DEFAULT_LIMIT_S=${DEFAULT_LIMIT_S:-$(( $(left 10) * 3 / 5 ))} bash experiments/device/compile_flags.sh "$UNIT"
 wait
+for f in "$OUT"/*.err.tail; do echo "== $(basename "$f")"; cat "$f"; done > "$OUT/err_tails.log" && rm -f "$OUT"/*.err.tail  # 8 files come back
 echo "call $(( $(date +%s) - T0 )) s"
