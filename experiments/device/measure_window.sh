@@ -18,16 +18,17 @@
 # (the second at once, on the warm machine: autotune0 compiled the unit's programs into .jax_cache with
 # the worker's flags, --xla_gpu_autotune_level=0; keep the parts in .gpu_cache/ for the next start)
 #
-# Environment: CALL_LIMIT_S (the whole call, default 580), BATCHES (step 1, default "6400 12800 25600"),
+# Environment: CALL_LIMIT_S (the whole call, default 580), BATCHES (step 1, default "6400 12800 25600";
+# empty: step 1 left out, for a window too short for it),
 # DEFAULT_LIMIT_S (the default-flags compile's seconds, default 3/5 of what is left; 1 leaves it out,
 # for a short window: it is known to take about 6 min).
-UNIT=${1:-noise.0}; CALL_LIMIT_S=${CALL_LIMIT_S:-580}; BATCHES=${BATCHES:-6400 12800 25600}
+UNIT=${1:-noise.0}; CALL_LIMIT_S=${CALL_LIMIT_S:-580}; BATCHES=${BATCHES-6400 12800 25600}
 OUT=${OUT:?the folder whose files come back}
 T0=$(date +%s)
 left() { echo $(( CALL_LIMIT_S - ($(date +%s) - T0) - ${1:-0} )); }
 source experiments/device/gpu_env.sh  # the carried wheels, the GPU's name
-BATCHES="$BATCHES" CASES= LEP_FIT_STEPS= TAG=alone bash experiments/device/probe_beside_worker.sh > "$OUT/probe_large.log" 2>&1  # 1, alone on the GPU
-tail -4 "$OUT/probe_large.log"
+[ -n "$BATCHES" ] && { BATCHES="$BATCHES" CASES= LEP_FIT_STEPS= TAG=alone bash experiments/device/probe_beside_worker.sh \
+  > "$OUT/probe_large.log" 2>&1; tail -4 "$OUT/probe_large.log"; }  # 1, alone on the GPU
 (BATCHES= LEP_FIT_STEPS= KERNELS_JSON="$OUT/kernels.json" XLA_FLAGS=--xla_gpu_autotune_level=0 timeout "$(left 20)" \
   bash experiments/device/probe_beside_worker.sh > "$OUT/kernels.log" 2>&1) &  # 3
 KEEP=${LEPJAX_CACHE_DIR:-$PWD/.jax_cache}  # autotune0's programs are the worker's: keep them (cold: only if empty)
