@@ -3,6 +3,7 @@ them: ``campaign.sh start`` starts a detached worker and returns while it trains
 collect`` (a second call) waits for it and packs the finished units, ``unpack_units.sh`` brings the
 archives into the results folder here, and the campaign there is then complete. The tiny fig-3
 campaign: the programs of tests/test_campaign.py, from the persistent compilation cache."""
+import json
 import os
 import subprocess
 import sys
@@ -70,3 +71,26 @@ def test_start_collect_unpack_complete_the_campaign_here(tmp_path):
     assert "compilation cache restored: 2 programs" in log and "worker finished" in log, log[-2000:]
     assert (fresh / "jit_x-cache").read_bytes() == (made / "jit_x-cache").read_bytes()
     assert (fresh / "sub" / "y").read_text() == "y"
+
+
+def test_measure_window_returns_its_files_and_keeps_the_cache_of_its_compile(tmp_path):
+    """measure_window.sh (a window too short for a unit), step 1 left out, on the tiny campaign's noise
+    unit: the compile-flag rows and kernel counts come back in at most the 8 files a call returns, and
+    the no-autotuning compile fills the kept cache that `campaign.sh cache` carries to the next machine."""
+    out, keep = tmp_path / "out", tmp_path / "keep"
+    out.mkdir()
+    env = dict(os.environ, OUT=str(out), LEPJAX_CACHE_DIR=str(keep), PRESET="tiny", BATCHES="", CASES="ddpg:1:2:11",
+               CALL_LIMIT_S="600", DEFAULT_LIMIT_S="1", RUN_CHUNKS="1",
+               PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    proc = subprocess.run(["bash", str(DEVICE / "measure_window.sh"), "noise"], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    names = sorted(p.name for p in out.iterdir())
+    assert len(names) <= 8 and not [n for n in names if n.endswith(".err.tail")], names
+    assert {"autotune0.jsonl", "whilecmd.jsonl", "err_tails.log", "kernels.json", "kernels.log"} <= set(names), names
+    rows = [json.loads(line) for line in (out / "autotune0.jsonl").read_text().splitlines() if line.startswith("{")]
+    programs = {r["program"] for r in rows if "program" in r}
+    assert "init" in programs and any("chunk" in p for p in programs), rows  # compiled ...
+    assert any(r.get("run", "").startswith("chunk 1 of") for r in rows), rows  # ... and a train chunk run
+    assert "ddpg:1:2:11" in json.loads((out / "kernels.json").read_text())["kernels"]
+    assert any(keep.glob("jit_*")), "the no-autotuning compile left nothing in the kept cache"
