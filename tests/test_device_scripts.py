@@ -80,7 +80,7 @@ def test_measure_window_returns_its_files_and_keeps_the_cache_of_its_compile(tmp
     out, keep = tmp_path / "out", tmp_path / "keep"
     out.mkdir()
     env = dict(os.environ, OUT=str(out), LEPJAX_CACHE_DIR=str(keep), PRESET="tiny", BATCHES="", CASES="ddpg:1:2:11",
-               CALL_LIMIT_S="600", DEFAULT_LIMIT_S="1", RUN_CHUNKS="1",
+               CALL_LIMIT_S="600", DEFAULT_LIMIT_S="1", RUN_CHUNKS="1", PAIR_CHUNKS="1",
                PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     proc = subprocess.run(["bash", str(DEVICE / "measure_window.sh"), "noise"], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=900)
@@ -91,6 +91,8 @@ def test_measure_window_returns_its_files_and_keeps_the_cache_of_its_compile(tmp
     rows = [json.loads(line) for line in (out / "autotune0.jsonl").read_text().splitlines() if line.startswith("{")]
     programs = {r["program"] for r in rows if "program" in r}
     assert "init" in programs and any("chunk" in p for p in programs), rows  # compiled ...
-    assert any(r.get("run", "").startswith("chunk 1 of") for r in rows), rows  # ... and a train chunk run
+    assert any(r.get("run", "").startswith("chunk 1 of") for r in rows), rows  # ... and a train chunk run,
+    pair = [r for r in rows if r.get("run") == "pair of 1 chunks each"]  # then two at once
+    assert len(pair) == 1 and pair[0]["pair_ratio"] > 0, rows
     assert "ddpg:1:2:11" in json.loads((out / "kernels.json").read_text())["kernels"]
     assert any(keep.glob("jit_*")), "the no-autotuning compile left nothing in the kept cache"

@@ -5,7 +5,9 @@ Cold: a fresh persistent cache each call (``LEPJAX_CACHE_DIR`` pointing at an em
 ``init`` and ``train chunk`` programs (``units.prepare_train(...).lower_specs()``; an LEP unit with
 untrained LEPs of the right sizes) are traced and compiled one after another, and with ``--together``
 the train chunks of the named units are traced and compiled in threads at once, as two compilers
-of one campaign would; ``--run N`` then runs each unit's init and N train chunks, timing each. Prints
+of one campaign would; ``--run N`` then runs each unit's init and N train chunks, timing each, and
+``--pair M`` then M chunks in each of two threads at once on two states (two units side by side on one
+device, as ``LEPJAX_PARALLEL_UNITS=2`` trains them: a ratio near 1 says the second is free). Prints
 wall and CPU seconds (CPU > wall: XLA:CPU compiles on several threads), after a line naming the
 backend, the device and ``XLA_FLAGS`` (on a GPU: which compiler flags were timed).
 
@@ -72,6 +74,33 @@ def run_chunks(unit, tp, init, chunk, n: int) -> list:
     return rows
 
 
+def run_pair(unit, tp, init, chunk, n: int, alone: list) -> dict:
+    """``n`` chunks in each of two threads at once, each on its own state from ``init``: a row with the
+    wall seconds, per chunk, and their ratio to a chunk alone (the median of ``alone``'s chunk rows after
+    the first, or all of them if there is one)."""
+    states = [jax.block_until_ready(init(*tp.args)) for _ in range(2)]
+
+    def train(i):
+        for _ in range(n):
+            states[i], metrics = chunk(states[i])
+            jax.block_until_ready((states[i], metrics))
+
+    threads = [threading.Thread(target=train, args=(i,)) for i in range(2)]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    times = sorted(r["seconds"] for r in alone if r["run"].startswith("chunk"))
+    steady = times[1:] if len(times) > 1 else times  # (the first chunk may include one-off setup)
+    solo = steady[len(steady) // 2] if steady else float("nan")
+    row = {"unit": unit, "run": f"pair of {n} chunks each", "seconds": wall, "per_chunk_s": wall / n,
+           "alone_per_chunk_s": solo, "pair_ratio": wall / n / solo}
+    print(json.dumps(row), flush=True)
+    return row
+
+
 def wait_for(files, poll_s: float = 1.0) -> dict:
     """Block until every file in ``files`` exists; a row with the seconds waited."""
     t0 = time.perf_counter()
@@ -90,6 +119,8 @@ def main(argv=None):
     ap.add_argument("--together", action="store_true", help="the units' train chunks in threads at once")
     ap.add_argument("--run", type=int, default=0, metavar="N",
                     help="then run each unit's init and N train chunks, timing each (not with --together)")
+    ap.add_argument("--pair", type=int, default=0, metavar="M",
+                    help="with --run: then M chunks in each of two threads at once (two units side by side)")
     ap.add_argument("--wait-for", nargs="+", type=Path, default=[], metavar="FILE",
                     help="with --run: after compiling, wait until these files exist before running (so "
                          "processes with other XLA_FLAGS time their chunks one at a time on one GPU)")
@@ -97,6 +128,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.wait_for and not args.run:
         sys.exit("bench_compile: --wait-for delays --run; give --run N too")
+    if args.pair and not args.run:
+        sys.exit("bench_compile: --pair compares with the chunks of --run; give --run N too")
     if args.run and args.together:
         sys.exit("bench_compile: --run times programs one at a time; leave out --together")
     figures = args.figures or (["fig3"] if args.preset == "quick" else None)
@@ -115,7 +148,10 @@ def main(argv=None):
                 if args.run and name == "train chunk":
                     if args.wait_for:
                         rows.append(wait_for(args.wait_for))
-                    rows += run_chunks(unit, tp, compiled[unit, "init"], compiled[unit, name], args.run)
+                    alone = run_chunks(unit, tp, compiled[unit, "init"], compiled[unit, name], args.run)
+                    rows += alone
+                    if args.pair:
+                        rows.append(run_pair(unit, tp, compiled[unit, "init"], compiled[unit, name], args.pair, alone))
         else:
             t0 = time.perf_counter()
 

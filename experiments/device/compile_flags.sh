@@ -3,7 +3,9 @@
 # own fresh compilation cache, compile the unit's programs at once (16 CPU cores):
 #   default    XLA's default flags: compile only (how long the cold compile takes; GEMM autotuning is
 #              the suspect for its ~6 min);
-#   autotune0  --xla_gpu_autotune_level=0: compile, then init and RUN_CHUNKS train chunks;
+#   autotune0  --xla_gpu_autotune_level=0: compile, then init and RUN_CHUNKS train chunks, then
+#              PAIR_CHUNKS chunks in each of two threads at once (two units side by side on one GPU,
+#              LEPJAX_PARALLEL_UNITS=2: the grad step is launch-bound, so the second may be nearly free);
 #   whilecmd   autotune0 plus while loops and conditionals in CUDA graphs (XLA's default command
 #              buffers leave them out; with them in, the env step alone gained 12 % at B = 32 on the
 #              H200, docs/design-notes.md: this times a whole train chunk, gradient steps included).
@@ -13,11 +15,11 @@
 #
 #   run(carry=[".whl"], timeout_s=600): bash experiments/device/compile_flags.sh noise.0
 #
-# Environment: PRESET (default paper), RUN_CHUNKS (default 3), LIMIT_S (seconds each process may take,
+# Environment: PRESET (default paper), RUN_CHUNKS (default 3), PAIR_CHUNKS (default 2; 0: left out), LIMIT_S (seconds each process may take,
 # default 540), DEFAULT_LIMIT_S (the default-flags compile's, default 330: past it, the answer is
 # "longer", and the chunk runs may start), CACHE_autotune0 (an empty folder for autotune0's compilation
 # cache, to be packed by `campaign.sh cache` for the next machine: the worker's flags are the same).
-UNIT=${1:-noise.0}; PRESET=${PRESET:-paper}; RUN_CHUNKS=${RUN_CHUNKS:-3}; LIMIT_S=${LIMIT_S:-540}
+UNIT=${1:-noise.0}; PRESET=${PRESET:-paper}; RUN_CHUNKS=${RUN_CHUNKS:-3}; PAIR_CHUNKS=${PAIR_CHUNKS:-2}; LIMIT_S=${LIMIT_S:-540}
 DEFAULT_LIMIT_S=${DEFAULT_LIMIT_S:-330}; OUT=${OUT:?the folder whose files come back}
 source experiments/device/gpu_env.sh  # the carried wheels, the GPU's name
 CMD_TYPES=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,DYNAMIC_SLICE_FUSION  # XLA's default command buffers
@@ -32,7 +34,7 @@ bench() {  # name, seconds, XLA_FLAGS, extra arguments; CACHE_<name> a cache fol
 }
 T0=$(date +%s)
 bench default "$DEFAULT_LIMIT_S" "" &
-bench autotune0 "$LIMIT_S" --xla_gpu_autotune_level=0 --run "$RUN_CHUNKS" --wait-for "$TURN/default.done" &
+bench autotune0 "$LIMIT_S" --xla_gpu_autotune_level=0 --run "$RUN_CHUNKS" --pair "$PAIR_CHUNKS" --wait-for "$TURN/default.done" &
 bench whilecmd "$LIMIT_S" "--xla_gpu_autotune_level=0 --xla_gpu_enable_command_buffer=$CMD_TYPES,WHILE,CONDITIONAL" \
   --run "$RUN_CHUNKS" --wait-for "$TURN/default.done" "$TURN/autotune0.done" &
 wait

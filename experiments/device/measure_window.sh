@@ -5,7 +5,7 @@
 #      the cost model's large-batch rate (GPU_COST["env_rate"]) is the old physics' on an H100, and it
 #      sets how many lanes a unit holds (two 400-lane noise units or one of 800);
 #   2. compile_flags.sh on UNIT: cold compile with and without GEMM autotuning, then its train chunks
-#      without autotuning, with and without while loops in CUDA graphs;
+#      without autotuning, with and without while loops in CUDA graphs, and two chunks side by side;
 #   3. beside 2, the GPU's kernels per env step and per gradient step (profile_iteration.py
 #      --compile-only, autotuning off).
 # Steps 1 and 3 are probe_beside_worker.sh's, which a campaign window runs beside its worker.
