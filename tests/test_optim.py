@@ -223,3 +223,36 @@ def test_traced_hyperparameters_are_accepted():
 def test_invalid_inputs_raise(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+@pytest.mark.parametrize("eps_hat", [False, True])
+def test_flatten_adam_is_adam(eps_hat):
+    """flatten(adam) computes the same updates as adam leaf by leaf (jitted, over several steps) up to
+    XLA's rounding (one vectorised division may differ by an ulp: seen on this CPU, eps_hat=False), with
+    its moments held as one vector, and gives updates back in the leaves' shapes and dtypes."""
+    rng = np.random.default_rng(3)
+    params = {"w": rng.normal(size=(4, 3)).astype(np.float32), "b": rng.normal(size=(3,)).astype(np.float32),
+              "deep": [rng.normal(size=(2, 2, 2)).astype(np.float32)]}
+    n = sum(np.size(x) for x in jax.tree_util.tree_leaves(params))
+    tree_opt, flat_opt = optim.adam(1e-2, eps_hat=eps_hat), optim.flatten(optim.adam(1e-2, eps_hat=eps_hat))
+    s_tree, s_flat = tree_opt.init(params), flat_opt.init(params)
+    assert s_flat.mu.shape == (n,)
+    step_tree, step_flat = jax.jit(tree_opt.update), jax.jit(flat_opt.update)
+    for _ in range(N_STEPS):
+        grads = jax.tree_util.tree_map(lambda x: rng.normal(size=np.shape(x)).astype(np.float32), params)
+        u_tree, s_tree = step_tree(grads, s_tree, params)
+        u_flat, s_flat = step_flat(grads, s_flat, params)
+        assert jax.tree_util.tree_structure(u_flat) == jax.tree_util.tree_structure(u_tree)
+        for a, b in zip(jax.tree_util.tree_leaves(u_tree), jax.tree_util.tree_leaves(u_flat)):
+            assert a.shape == b.shape and a.dtype == b.dtype
+            np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-6, atol=0)
+        np.testing.assert_allclose(np.asarray(s_flat.nu), _flat(s_tree.nu), rtol=1e-6, atol=0)
+
+
+def test_flatten_casts_back_and_rejects_non_transforms():
+    params = {"a": jnp.ones((2,), jnp.bfloat16), "b": jnp.ones((3,), jnp.float32)}
+    opt = optim.flatten(optim.adam(0.1))
+    upd, _ = opt.update(jax.tree_util.tree_map(jnp.ones_like, params), opt.init(params), params)
+    assert upd["a"].dtype == jnp.bfloat16 and upd["b"].dtype == jnp.float32
+    with pytest.raises(ValueError, match="flatten: argument is not a GradientTransformation"):
+        optim.flatten(lambda g: g)

@@ -64,7 +64,7 @@ from lepjax.agents.ddpg_networks import actor_apply, actor_init, critic_apply, c
 from lepjax.agents.loop import Trainer, TrainOutput  # noqa: F401  (ddpg.Trainer / ddpg.TrainOutput)
 from lepjax.exploration import NOISE_NAMES, NoiseProcess, param_noise
 from lepjax.nn import BASELINES_LAYER_NORM_EPS
-from lepjax.optim import adam, add_l2, apply_updates, chain
+from lepjax.optim import adam, add_l2, apply_updates, chain, flatten
 from lepjax.pytree import pytree_dataclass
 
 WHO = "ddpg"
@@ -284,9 +284,9 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         return normalize.normalize(rms, obs, clip=config.obs_clip, eps=0.0, min_var=normalize.DDPG_MIN_VAR)
 
     def optimizers(hp):
-        actor_opt = adam(hp.actor_lr, eps_hat=True)
+        actor_opt = flatten(adam(hp.actor_lr, eps_hat=True))
         l2 = add_l2(hp.critic_l2, critic_l2_predicate(n_critic_layers))
-        critic_opt = chain(l2, adam(hp.critic_lr, eps_hat=True))
+        critic_opt = chain(l2, flatten(adam(hp.critic_lr, eps_hat=True)))
         return actor_opt, critic_opt
 
     def act(params: DDPGParams, obs):

@@ -40,7 +40,7 @@ from lepjax.agents.loop import Trainer, TrainOutput  # noqa: F401  (ppo.Trainer 
 from lepjax.agents.ppo_losses import ADV_EPS, entropy, log_prob  # noqa: F401  (re-exported)
 from lepjax.nn import PPO_HIDDEN_GAIN, PPO_POLICY_GAIN, PPO_VALUE_GAIN, orthogonal, zeros
 from lepjax.nn.mlp import mlp_apply, mlp_init
-from lepjax.optim import adam, apply_updates, chain, clip_by_global_norm, linear_schedule
+from lepjax.optim import adam, apply_updates, chain, clip_by_global_norm, flatten, linear_schedule
 from lepjax.pytree import pytree_dataclass
 
 WHO = "ppo"
@@ -227,7 +227,7 @@ def make_train(config: PPOConfig, env) -> Trainer:
             lr = lambda count: sched(count // per_update)  # noqa: E731
         else:
             lr = hp.lr
-        return chain(clip_by_global_norm(hp.max_grad_norm), adam(lr, eps=config.adam_eps, eps_hat=True))
+        return chain(clip_by_global_norm(hp.max_grad_norm), flatten(adam(lr, eps=config.adam_eps, eps_hat=True)))
 
     def act(params: PPOParams, obs):
         return jnp.clip(policy_mean(params.policy, norm(params.obs_rms, obs)), -1.0, 1.0)

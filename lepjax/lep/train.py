@@ -23,7 +23,7 @@ import numpy as np
 
 from lepjax.lep.dataset import TrajectoryDataset, pad_steps, sample_windows
 from lepjax.lep.model import LEPConfig, batch_nll, check_params, init_model
-from lepjax.optim import adam, apply_updates, chain, clip_by_global_norm, global_norm
+from lepjax.optim import adam, apply_updates, chain, clip_by_global_norm, flatten, global_norm
 from lepjax.validation import positive_fields
 
 TRAINABLE = ("lstm", "head")
@@ -85,7 +85,7 @@ def _chunk(config: LEPConfig, tcfg: LEPTrainConfig, n_steps: int, masked: bool, 
     windows are cut ``config.h`` long, the longest h, and masked past h). Returns the updated
     (train_p, opt_state) and the losses and gradient norms, (n_steps, lanes) each."""
     states, actions, lengths = data
-    opt = chain(clip_by_global_norm(tcfg.grad_clip), adam(lr))
+    opt = chain(clip_by_global_norm(tcfg.grad_clip), flatten(adam(lr)))
 
     def lane_step(tp, os_, fx, k, h):
         s, a, _, _ = sample_windows(k, states, actions, lengths, h, tcfg.batch_size, length=config.h)
@@ -170,7 +170,7 @@ def train_leps(keys, configs, train_data: TrajectoryDataset, val_data: Trajector
         params = list(init_params)
     params = _stack(params)
     train_p, fixed = _split(params)
-    opt_state = _over_lanes(chain(clip_by_global_norm(tcfg.grad_clip), adam(tcfg.lr)).init, len(configs))(train_p)
+    opt_state = _over_lanes(chain(clip_by_global_norm(tcfg.grad_clip), flatten(adam(tcfg.lr))).init, len(configs))(train_p)
     states, actions, lengths = train_data.jax_arrays()
     data = (pad_steps(states, pad), pad_steps(actions, pad), lengths)
     lr = jnp.asarray(tcfg.lr, jnp.float32)
