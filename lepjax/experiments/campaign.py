@@ -279,7 +279,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     # beside it, a compiler per unit.
     serial = parallel > 1 and jax.default_backend() == "cpu"
     registry = Registry(opts, workers=max(COMPILE_WORKERS, parallel), progress=progress, serial=serial)
-    prepared, lock, stop = {}, threading.Lock(), threading.Event()
+    prepared, lock, say_lock, stop = {}, threading.Lock(), threading.Lock(), threading.Event()
     ran, skipped, failed, errors = [], [], [], []
     wanted = units if only is None else sorted((u for u in units if u.name in set(only)),
                                                key=lambda u: list(only).index(u.name))  # in the order asked
@@ -288,7 +288,8 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
         if progress is not None:
             progress.note(text)
         elif verbose:
-            print(text, flush=True)
+            with say_lock:  # whole lines from units side by side
+                print(text, flush=True)
 
     def ready(u):
         return not records.is_done(units_root, u.name) and all(records.is_done(units_root, d) for d in u.deps)

@@ -12,8 +12,8 @@ how long it has taken, and a bar per training loop.
 
 ``track(name, future, left)`` does compiling / compiled for a background compilation (a
 ``concurrent.futures.Future``); ``with progress.compile_step(name, left): fn.lower(...).compile()``
-for a compilation in this thread. Lines go to stderr (stdout stays for tables and results); the
-heartbeat runs in one daemon thread, started on the first compilation and stopped by ``close``.
+for a compilation in this thread. Lines go to stderr (stdout stays for tables and results), each
+written whole under tqdm's lock; the heartbeat runs in one daemon thread, started on the first compilation and stopped by ``close``.
 """
 import contextlib
 import sys
@@ -56,8 +56,15 @@ class Progress:
         return self._stream if self._stream is not None else sys.stderr
 
     def _print(self, text: str) -> None:
+        """One whole line, under tqdm's lock: lines from several threads (compile callbacks, the heartbeat,
+        units side by side) never interleave, and a live bar is cleared first and redrawn after, so every
+        line starts at the start of a line in a log."""
         if self.enabled:
-            print(text, file=self.stream, flush=True)
+            from tqdm.auto import tqdm  # noqa: PLC0415
+
+            with tqdm.external_write_mode(file=self.stream):
+                self.stream.write(text + "\n")
+                self.stream.flush()
 
     def note(self, msg: str) -> None:
         """One line of what is happening, in plain words."""
