@@ -143,9 +143,14 @@ def _plot(args):
         raise ValueError(f"--out {args.out}: no such folder (run `lepjax reproduce {args.fig} --out {args.out}` first, "
                          "or give the --out folder of that run)")
     check_writable(args.out)
-    stats = experiments.plot(args.fig, args.out)
+    stats = experiments.plot(args.fig, args.out, partial=args.partial)
     figs = sorted(stats) if args.fig == "all" else [args.fig]
     print(f"figures and tables rewritten in {args.out}: {', '.join(figs) or 'none'}")
+    left = [] if args.partial else experiments.waiting(args.fig, args.out)
+    for line in left:
+        print(f"  not drawn, {line}")
+    if left:
+        print(f"  (`lepjax campaign status {args.out}` shows the units; --partial draws what is trained)")
     return 0
 
 
@@ -267,6 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("fig", help="fig1, fig3, fig4, fig5, fig6, fig7 or all")
     p.add_argument("--out", default="runs/quick", help="the --out folder of the lepjax reproduce run (or a "
                    "campaign's results folder, e.g. experiments/results/paper)")
+    p.add_argument("--partial", action="store_true", help="also draw figures with runs still to train (their "
+                   "tables and titles say PARTIAL)")
 
     q = command("results", "RESULTS.md: the paper's claims beside ours, from a reproduce run's stored data")
     q.add_argument("--out", default="runs/quick", help="the --out folder of lepjax reproduce")

@@ -219,6 +219,36 @@ def test_an_lep_unit_trains_its_leps_in_one_program_as_one_by_one(one_call, tmp_
             np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-5, err_msg=f"h {h}")
 
 
+def test_plot_says_which_units_a_figure_waits_for_and_partial_draws_it(one_call, tmp_path, capsys):
+    """The tiny fig-3 campaign without its noise unit: ``plot all`` draws nothing and names the unit and
+    the runs still to train; ``--partial`` draws fig 3 from the runs there are, marked PARTIAL."""
+    import shutil
+
+    from lepjax import cli, experiments
+
+    d = tmp_path / "partial"
+    (d / "units").mkdir(parents=True)
+    shutil.copy(one_call[0] / "campaign.json", d / "campaign.json")
+    for u in campaign.plan(TINY3):
+        if u.name != "fig3-noise":
+            shutil.copytree(one_call[0] / "units" / u.name, d / "units" / u.name)
+    n_noise = sum(len(u.lanes) for u in campaign.plan(TINY3) if u.name == "fig3-noise")
+    want = collect.expected_runs(TINY3, "fig3")
+    assert experiments.waiting("all", d) == [f"fig3 (tiny): {want - n_noise} of {want} runs trained; units fig3-noise "
+                                             "still to run"]
+    assert cli.main(["plot", "all", "--out", str(d)]) == 0
+    out = capsys.readouterr().out
+    assert "rewritten in" in out and ": none" in out and "not drawn, fig3 (tiny)" in out and "fig3-noise" in out
+    assert not (d / "fig3").exists()
+    assert cli.main(["plot", "fig3", "--out", str(d)]) == 2
+    assert "units fig3-noise still to run (--partial draws them)" in capsys.readouterr().err
+    assert cli.main(["plot", "all", "--out", str(d), "--partial"]) == 0
+    assert "rewritten in" in capsys.readouterr().out
+    table = (d / "fig3" / "fig3_table.md").read_text()
+    assert "PARTIAL" in table.splitlines()[0] and "| PPO" in table and "| DDPG + LEP" in table and "| DDPG Gaussian" not in table
+    assert experiments.waiting("all", one_call[0]) == []
+
+
 def test_two_calls_give_the_numbers_of_one(one_call, tmp_path):
     d1, _ = one_call
     d2 = tmp_path / "two"

@@ -96,8 +96,10 @@ def reproduce(fig: str, preset: str = "quick", out="runs", *, pairs=(), budget_s
     return {"finished": result["done"], "out": str(out), "campaign": result, "stats": stats}
 
 
-def plot(fig: str, out="runs", preset: str = None) -> dict:
-    """Figure + table of ``fig`` ("all": every figure with data) from the saved data under ``out``."""
+def plot(fig: str, out="runs", preset: str = None, partial: bool = False) -> dict:
+    """Figure + table of ``fig`` ("all": every figure with data) from the saved data under ``out``;
+    {fig: statistics} of those drawn. A figure is drawn once all its runs are trained; ``partial``:
+    also with some still to train (its table says so). ``waiting`` says what the others wait for."""
     _check(fig)
     if fig == "fig1":
         d = run_dir("fig1", out)
@@ -108,15 +110,41 @@ def plot(fig: str, out="runs", preset: str = None) -> dict:
 
     out_stats = {}
     for cfg in campaign.recorded_configs(out, preset):
-        figs = [f for f in ((*cfg.figures, "fig7") if fig == "all" else (fig,))
-                if f != "fig7" or "fig6" in cfg.figures]
-        if fig == "all" or fig in figs:
-            out_stats.update(collect.plot(out, cfg, [f for f in figs if (f if f != "fig7" else "fig6") in cfg.figures]))
+        figs = _drawable(cfg, fig)
+        if figs:
+            out_stats.update(collect.plot(out, cfg, figs, allow_partial=partial))
     if fig != "all" and fig not in out_stats:
-        raise ValueError(f"plot: {out} holds no finished runs of {fig}; run `lepjax reproduce {fig} --out {out}` first")
+        left = waiting(fig, out, preset)
+        raise ValueError(f"plot: {out} holds no finished runs of {fig}: " + "; ".join(left) + " (--partial draws them)"
+                         if left else f"plot: {out} holds no finished runs of {fig}; run `lepjax reproduce {fig} "
+                         f"--out {out}` first")
     if (Path(out) / "fig1" / "fig1_data.npz").exists() and fig == "all":
         _fig1().plot(run_dir("fig1", out))
     return out_stats
 
 
-__all__ = ["FIGURES", "PRESETS", "config", "reproduce", "plot", "run_dir"]
+def _drawable(cfg, fig: str) -> list:
+    """The KUKA figures of ``cfg`` that ``fig`` ("all" or one figure) asks for (fig7: from fig6's runs)."""
+    figs = (*cfg.figures, "fig7") if fig == "all" else (fig,)
+    return [f for f in figs if (f if f != "fig7" else "fig6") in cfg.figures]
+
+
+def waiting(fig: str, out="runs", preset: str = None) -> list:
+    """One line per figure of ``fig`` ("all") under ``out`` whose runs are not all trained yet: how many
+    are, and which units are still to run, e.g. "fig3 (paper): 6 of 1 160 runs trained; units
+    lep1_ddpg, noise.0 still to run"."""
+    _check(fig)
+    if fig == "fig1":
+        return []
+    from lepjax.experiments import campaign, collect  # noqa: PLC0415
+
+    lines = []
+    for cfg in campaign.recorded_configs(out, preset):
+        figs = _drawable(cfg, fig)
+        for f, (n, want, units) in (collect.missing(out, cfg, figs).items() if figs else ()):
+            lines.append(f"{f} ({cfg.preset}): {n:,} of {want:,} runs trained".replace(",", " ")
+                         + (f"; units {', '.join(units)} still to run" if units else ""))
+    return lines
+
+
+__all__ = ["FIGURES", "PRESETS", "config", "reproduce", "plot", "run_dir", "waiting"]

@@ -76,6 +76,25 @@ def expected_runs(config: K.CampaignConfig, fig: str) -> int:
     return sum(ln.fig == src for ln in LN.figure_lanes(config))
 
 
+def missing(results, config: K.CampaignConfig, figs=None, trained=None) -> dict:
+    """{fig: (runs trained, runs expected, names of the units with its lanes still to finish)} of the
+    figures of ``config`` (or ``figs``) that are not all trained."""
+    from lepjax.experiments import campaign  # noqa: PLC0415
+
+    figs = figs or [f for f in (*config.figures, "fig7") if f != "fig7" or "fig6" in config.figures]
+    trained = trained if trained is not None else finished_train_units(results, config)
+    done = {u.name for u, _ in trained}
+    out = {}
+    for fig in figs:
+        src = "fig6" if fig == "fig7" else fig
+        n = sum(ln.fig == src for u, _ in trained for ln in u.lanes)
+        want = expected_runs(config, fig)
+        if n < want:
+            out[fig] = (n, want, [u.name for u in campaign.plan(config) if u.kind == "train" and u.name not in done
+                                  and any(ln.fig == src for ln in u.lanes)])
+    return out
+
+
 def figure_dir(results, config: K.CampaignConfig, fig: str) -> Path:
     """Where ``fig`` of ``config`` is drawn: ``<results>/<fig>`` for the first config the folder
     records (``campaign.json``), ``<results>/<key>/<fig>`` for the others (``paper3`` beside ``paper``)."""

@@ -252,7 +252,8 @@ def report(run_dir, fig: str, groups: dict, *, seed: int = 0, preset: str = None
     atomic_write_text(run_dir / f"{fig}_table.md", head + "\n\n" + table(rows, thr) + exploration_table(expl, lep))
     zero = zero_action_return(task) if zero_action is None else float(zero_action)
     atomic_write_text(run_dir / f"{fig}_stats.json", json.dumps(rows, indent=1, default=float))
-    _figure(run_dir / f"{fig}.png", fig, steps, meths, thr, figure_title(fig, task, preset, meths), zero)
+    title = figure_title(fig, task, preset, meths) + (" (PARTIAL: runs still to train)" if partial else "")
+    _figure(run_dir / f"{fig}.png", fig, steps, meths, thr, title, zero)
     return rows
 
 
