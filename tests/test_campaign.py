@@ -480,3 +480,27 @@ def test_on_a_cpu_programs_compile_one_at_a_time_in_plan_order(tmp_path, monkeyp
     assert compiled == [(n, p) for n in ("fig3-ppo", "fig3-lep1_ddpg", "fig3-noise") for p in ("init", "chunk")]
     assert events.index(("start", "fig3-lep1_ddpg")) > events.index(("fig3-lep1_ddpg", "chunk"))
     assert looks[0] < 400, f"{looks[0]} looks at the units' records in a few seconds"
+
+
+def test_a_pilot_of_some_lanes_trains_them_as_the_campaign_does(tmp_path, capsys):
+    """experiments/pilot_lanes.py: the OU lane of a two-lane noise unit, trained alone into another
+    folder, gives the campaign's curve for it; bad choices are one line each."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("pilot_lanes", REPO / "experiments" / "pilot_lanes.py")
+    pilot = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pilot)
+    both = configs.with_overrides(TINY3, ["ou=0.2"])
+    d = tmp_path / "campaign"
+    campaign.run(d, both, only=["fig3-noise"], verbose=False)
+    merged = records.load_npz(d / "units" / "fig3-noise" / "curves.npz")
+    assert pilot.main([str(d), "--unit", "fig3-noise", "--fig", "fig3", "--method", "ou", "--out", str(tmp_path / "p")]) == 0
+    (doc,) = [json.loads(p.read_text()) for p in (tmp_path / "p").glob("pilot-*.json")]
+    assert [(r["method"], r["instance"]) for r in doc["lanes"]] == [("ou", 0)] and doc["worker"] == "pilot"
+    np.testing.assert_allclose(doc["curve"][0], merged["curve_normalised"][1], rtol=0, atol=1e-4)
+    assert doc["lanes"][0]["final"] == pytest.approx(float(merged["curve_normalised"][1][-1]), abs=1e-4)
+    capsys.readouterr()
+    assert pilot.main([str(d), "--unit", "nope", "--fig", "fig3", "--out", str(tmp_path / "p")]) == 2
+    assert pilot.main([str(d), "--unit", "fig3-noise", "--fig", "fig3", "--method", "pink", "--out", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and "--unit 'nope': not a train unit" in err[0] and "it holds ['fig3 gaussian 0.2', 'fig3 ou 0.2']" in err[1]
