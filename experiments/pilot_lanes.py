@@ -12,7 +12,7 @@ runs them, and checks them after. The pilot is one unit, ``<out>/units/pilot-...
 atomically with the campaign's record (config, commit, device, timings); the LEP units it reads are
 copied from the campaign's folder. Run again, it reuses a finished pilot unit. It prints, and writes to
 ``<out>/<pilot unit>.json``, each lane's final normalised return and the first evaluation at the
-task's threshold.
+task's threshold; ``<out>/pilots.md`` tables every pilot in the folder.
 """
 import argparse
 import dataclasses
@@ -81,6 +81,35 @@ def summary(config, unit, units_root: Path) -> dict:
             "meta": run_metadata({"preset": config.preset}, with_time=False)}
 
 
+def table(out: Path) -> str:
+    """``<out>/pilots.md``'s text: the lanes of every pilot summary in ``out`` (a lane in several pilots
+    counted once), grouped by figure, method and value: runs, how many end at the threshold, how many
+    ever reach it, the median env steps to the first evaluation there ("never" when fewer than half
+    do), and the final normalised return's mean."""
+    seen, groups, where = set(), {}, {}
+    docs = [json.loads(p.read_text()) for p in sorted(Path(out).glob("pilot-*.json"))]
+    for doc in sorted(docs, key=lambda d: -len(d["lanes"])):
+        for r in doc["lanes"]:
+            key = (r["fig"], r["method"], r["value"], r["instance"], r["seed"])
+            if key not in seen:
+                seen.add(key)
+                groups.setdefault(key[:3], []).append(r)
+                where.setdefault(key[:3], set()).add(f"{doc['of']} on {doc['device']}")
+    lines = ["# Pilot lanes (experiments/pilot_lanes.py)", "",
+             "Lanes of the campaign's units trained on their own, as the campaign trains them (the same keys and "
+             "task instances). Not the paper's protocol: a few settings, not the best of a grid.", "",
+             "| fig | method | value | runs | at threshold (end) | reached it | median steps to first | final mean | from |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    for (fig, method, value), rows in sorted(groups.items()):
+        first = sorted(r["first_at_threshold"] if r["first_at_threshold"] is not None else float("inf") for r in rows)
+        med = first[(len(first) - 1) // 2]  # the lower median: "never" unless at least half reach it
+        lines.append(f"| {fig} | {method} | {value:g} | {len(rows)} | {sum(r['final'] >= r['threshold'] for r in rows)} "
+                     f"| {sum(r['first_at_threshold'] is not None for r in rows)} "
+                     f"| {'never' if med == float('inf') else f'{med:,}'} "
+                     f"| {np.mean([r['final'] for r in rows]):.3f} | {', '.join(sorted(where[(fig, method, value)]))} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("results", help="the campaign's results folder (its config and LEP units are read)")
@@ -114,10 +143,11 @@ def main(argv=None) -> int:
             U.run(config, unit, units_root, progress=progress, worker="pilot")
     doc = summary(config, unit, units_root)
     atomic_write_text(out / f"{unit.name}.json", json.dumps(doc, indent=1))
+    atomic_write_text(out / "pilots.md", table(out))
     for r in doc["lanes"]:
         print(f"{r['fig']} {r['method']} {r['value']:g} instance {r['instance']}: final {r['final']:.3f} "
               f"(threshold {r['threshold']:.3f}), first at threshold: {r['first_at_threshold']}")
-    print(f"-> {out / (unit.name + '.json')} ({doc['wall_s']:.0f} s on {doc['device']})")
+    print(f"-> {out / (unit.name + '.json')} ({doc['wall_s']:.0f} s on {doc['device']}); {out / 'pilots.md'}")
     return 0
 
 

@@ -499,6 +499,8 @@ def test_a_pilot_of_some_lanes_trains_them_as_the_campaign_does(tmp_path, capsys
     assert [(r["method"], r["instance"]) for r in doc["lanes"]] == [("ou", 0)] and doc["worker"] == "pilot"
     np.testing.assert_allclose(doc["curve"][0], merged["curve_normalised"][1], rtol=0, atol=1e-4)
     assert doc["lanes"][0]["final"] == pytest.approx(float(merged["curve_normalised"][1][-1]), abs=1e-4)
+    rows = [ln for ln in (tmp_path / "p" / "pilots.md").read_text().splitlines() if ln.startswith("| fig3")]
+    assert len(rows) == 1 and rows[0].startswith("| fig3 | ou | 0.2 | 1 |")
     capsys.readouterr()
     assert pilot.main([str(d), "--unit", "nope", "--fig", "fig3", "--out", str(tmp_path / "p")]) == 2
     assert pilot.main([str(d), "--unit", "fig3-noise", "--fig", "fig3", "--method", "pink", "--out", str(tmp_path / "p")]) == 2
