@@ -467,7 +467,7 @@ def test_ddpg_critic_takes_action_after_first_hidden_layer():
     flat = ddpg.critic_init(jax.random.key(0), ddpg.make_config("baselines", critic_action_layer=0), 2, 3)
     assert flat[0]["w"].shape == (5, 64)
     # L2 on the hidden kernels only (not biases, LayerNorm or the output layer)
-    pred = ddpg._critic_l2_predicate(3)
+    pred = ddpg.critic_l2_predicate(3)
     got = [pred((i, k), critic[i][k]) for i in range(3) for k in ("w", "b")]
     assert got == [True, False, True, False, False, False]
     assert not pred((0, "ln_scale"), critic[0]["ln_scale"])

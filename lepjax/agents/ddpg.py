@@ -419,9 +419,6 @@ def make_train(config: DDPGConfig, env) -> Trainer:
     return loop.make_trainer(config, env, WHO, init=init, cycle=cycle, params_of=params_of, act=act, noise=noise)
 
 
-_critic_l2_predicate = critic_l2_predicate  # the name it had
-
-
 def exploration_summary(explore, steps) -> dict:
     """Means over training steps from sums of ``EXPLORE_STATS`` (``DDPGState.explore`` summed over
     the periods wanted: (..., 4, act)) and the number of env steps they cover, ``steps`` (...):
