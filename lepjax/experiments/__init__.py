@@ -125,8 +125,9 @@ def plot(fig: str, out="runs", preset: str = None, partial: bool = False) -> dic
 
 def _drawable(cfg, fig: str) -> list:
     """The KUKA figures of ``cfg`` that ``fig`` ("all" or one figure) asks for (fig7: from fig6's runs)."""
-    figs = (*cfg.figures, "fig7") if fig == "all" else (fig,)
-    return [f for f in figs if (f if f != "fig7" else "fig6") in cfg.figures]
+    from lepjax.experiments.collect import config_figures  # noqa: PLC0415
+
+    return [f for f in config_figures(cfg) if fig in ("all", f)]
 
 
 def waiting(fig: str, out="runs", preset: str = None) -> list:

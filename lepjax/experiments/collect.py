@@ -71,6 +71,11 @@ def lep_summaries(results, config: K.CampaignConfig) -> dict:
             if u.kind == "lep" and records.is_done(root, u.name)}
 
 
+def config_figures(config: K.CampaignConfig) -> list:
+    """The figures ``config`` draws: its own, and fig7 (pooled from fig6's runs) with fig6."""
+    return [f for f in (*config.figures, "fig7") if f != "fig7" or "fig6" in config.figures]
+
+
 def expected_runs(config: K.CampaignConfig, fig: str) -> int:
     src = "fig6" if fig == "fig7" else fig
     return sum(ln.fig == src for ln in LN.figure_lanes(config))
@@ -81,7 +86,7 @@ def missing(results, config: K.CampaignConfig, figs=None, trained=None) -> dict:
     figures of ``config`` (or ``figs``) that are not all trained."""
     from lepjax.experiments import campaign  # noqa: PLC0415
 
-    figs = figs or [f for f in (*config.figures, "fig7") if f != "fig7" or "fig6" in config.figures]
+    figs = figs or config_figures(config)
     trained = trained if trained is not None else finished_train_units(results, config)
     done = {u.name for u, _ in trained}
     out = {}
@@ -112,7 +117,7 @@ def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = 
     with some lanes still untrained (marked as such in the table)."""
     from lepjax.experiments import report  # noqa: PLC0415
 
-    figs = figs or [f for f in (*config.figures, "fig7") if f != "fig7" or "fig6" in config.figures]
+    figs = figs or config_figures(config)
     trained = finished_train_units(results, config)
     leps = lep_summaries(results, config)
     out = {}
