@@ -158,7 +158,7 @@ def _results(args):
     from lepjax.experiments.results import default_path, write_results
 
     path = args.path or default_path(args.out)
-    print(write_results(args.out, path, force=args.force, campaign=args.campaign, pilots=args.pilots))
+    print(write_results(args.out, path, force=args.force, campaign=args.campaign))
     print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -281,9 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "is not replaced by one that holds fewer results unless --force")
     q.add_argument("--force", action="store_true", help="replace --path even if it loses results")
     q.add_argument("--campaign", default=None, help="also list the units and runs of a paper-scale campaign "
-                   "under way in this results folder (e.g. experiments/results/paper)")
-    q.add_argument("--pilots", default=None, help="also the table of the CPU pilots in this folder (the --out of "
-                   "experiments/pilot_lanes.py, e.g. experiments/results/pilot_cpu)")
+                   "under way in this results folder (e.g. experiments/results/paper), and its pilots")
 
     t = command("train", "train lanes (seeds x task instances) of one agent on one task; writes params.npz "
                 "and curves.json")

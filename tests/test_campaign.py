@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lepjax.experiments import campaign, collect, configs, costs
+from lepjax.experiments import campaign, collect, configs, costs, pilots
 from lepjax.experiments import lanes as LN
 from lepjax.runtime import claims, records
 
@@ -247,6 +247,14 @@ def test_plot_says_which_units_a_figure_waits_for_and_partial_draws_it(one_call,
     table = (d / "fig3" / "fig3_table.md").read_text()
     assert "PARTIAL" in table.splitlines()[0] and "| PPO" in table and "| DDPG + LEP" in table and "| DDPG Gaussian" not in table
     assert experiments.waiting("all", one_call[0]) == []
+    # the noise unit's lane trained as a pilot completes the figure: the table of one call, but its first line
+    assert _pilot_script().main([str(d), "--unit", "fig3-noise", "--fig", "fig3"]) == 0
+    assert experiments.waiting("all", d) == []
+    assert cli.main(["plot", "all", "--out", str(d)]) == 0
+    head, body = (d / "fig3" / "fig3_table.md").read_text().split("\n", 1)
+    assert "PARTIAL" not in head and head.endswith("; 1 of the runs trained as pilots (experiments/pilot_lanes.py)")
+    assert body == _tables(one_call[0])["fig3_table.md"]
+    assert json.loads((d / "fig3" / "config.json").read_text())["runs_from_pilots"] == 1
 
 
 def test_two_calls_give_the_numbers_of_one(one_call, tmp_path):
@@ -373,7 +381,16 @@ def test_two_workers_share_a_campaign_without_running_a_unit_twice(tmp_path):
     assert sorted(line.split(":")[0] for line in started) == sorted(f"[campaign] {u}" for u in units)
 
 
-def test_a_lane_trains_the_same_in_a_merged_program_as_alone(one_call, tmp_path):
+def _pilot_script():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("pilot_lanes", REPO / "experiments" / "pilot_lanes.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_lane_trains_the_same_in_a_merged_program_as_alone(one_call, tmp_path, capsys):
     """The fig-3 Gaussian lane of the tiny campaign, alone in its noise unit (one branch), and merged
     with an OU lane (a switch of two branches, two lanes): the same run up to float rounding."""
     d1, _ = one_call
@@ -386,6 +403,20 @@ def test_a_lane_trains_the_same_in_a_merged_program_as_alone(one_call, tmp_path)
     np.testing.assert_allclose(merged["curve_normalised"][0], alone["curve_normalised"][0], rtol=0, atol=1e-5)
     np.testing.assert_allclose(merged["explore"][0], alone["explore"][0], rtol=1e-4, atol=1e-4)
     assert not np.allclose(merged["curve_normalised"][1], merged["curve_normalised"][0])  # the OU lane differs
+    # a pilot of the OU lane (experiments/pilot_lanes.py): alone, in <results>/pilots, the same run
+    pilot = _pilot_script()
+    assert pilot.main([str(tmp_path), "--unit", "fig3-noise", "--fig", "fig3", "--method", "ou"]) == 0
+    (unit, curves), = pilots.finished(tmp_path, both)
+    assert [(ln.method, ln.instance) for ln in unit.lanes] == [("ou", 0)] and unit.name.startswith("pilot-fig3-noise-")
+    np.testing.assert_allclose(curves["curve_normalised"][0], merged["curve_normalised"][1], rtol=0, atol=1e-5)
+    assert pilots.finished(tmp_path, TINY3) == []  # another config's pilot: not counted
+    assert "| fig3 | ou | 0.2 | 1 |" in (tmp_path / "pilots" / "pilots.md").read_text()
+    capsys.readouterr()
+    assert pilot.main([str(tmp_path), "--unit", "nope", "--fig", "fig3"]) == 2
+    assert pilot.main([str(tmp_path), "--unit", "fig3-noise", "--fig", "fig3", "--method", "pink"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and "--unit 'nope': not a train unit" in err[0]
+    assert "it holds ['fig3 gaussian 0.2', 'fig3 ou 0.2']" in err[1]
 
 
 def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
@@ -481,28 +512,3 @@ def test_on_a_cpu_programs_compile_one_at_a_time_in_plan_order(tmp_path, monkeyp
     assert events.index(("start", "fig3-lep1_ddpg")) > events.index(("fig3-lep1_ddpg", "chunk"))
     assert looks[0] < 400, f"{looks[0]} looks at the units' records in a few seconds"
 
-
-def test_a_pilot_of_some_lanes_trains_them_as_the_campaign_does(tmp_path, capsys):
-    """experiments/pilot_lanes.py: the OU lane of a two-lane noise unit, trained alone into another
-    folder, gives the campaign's curve for it; bad choices are one line each."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("pilot_lanes", REPO / "experiments" / "pilot_lanes.py")
-    pilot = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(pilot)
-    both = configs.with_overrides(TINY3, ["ou=0.2"])
-    d = tmp_path / "campaign"
-    campaign.run(d, both, only=["fig3-noise"], verbose=False)
-    merged = records.load_npz(d / "units" / "fig3-noise" / "curves.npz")
-    assert pilot.main([str(d), "--unit", "fig3-noise", "--fig", "fig3", "--method", "ou", "--out", str(tmp_path / "p")]) == 0
-    (doc,) = [json.loads(p.read_text()) for p in (tmp_path / "p").glob("pilot-*.json")]
-    assert [(r["method"], r["instance"]) for r in doc["lanes"]] == [("ou", 0)] and doc["worker"] == "pilot"
-    np.testing.assert_allclose(doc["curve"][0], merged["curve_normalised"][1], rtol=0, atol=1e-4)
-    assert doc["lanes"][0]["final"] == pytest.approx(float(merged["curve_normalised"][1][-1]), abs=1e-4)
-    rows = [ln for ln in (tmp_path / "p" / "pilots.md").read_text().splitlines() if ln.startswith("| fig3")]
-    assert len(rows) == 1 and rows[0].startswith("| fig3 | ou | 0.2 | 1 |")
-    capsys.readouterr()
-    assert pilot.main([str(d), "--unit", "nope", "--fig", "fig3", "--out", str(tmp_path / "p")]) == 2
-    assert pilot.main([str(d), "--unit", "fig3-noise", "--fig", "fig3", "--method", "pink", "--out", str(tmp_path / "p")]) == 2
-    err = capsys.readouterr().err.splitlines()
-    assert len(err) == 2 and "--unit 'nope': not a train unit" in err[0] and "it holds ['fig3 gaussian 0.2', 'fig3 ou 0.2']" in err[1]

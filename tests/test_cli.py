@@ -201,16 +201,3 @@ def test_results_with_a_campaign_under_way(tmp_path, capsys):
     assert "| fig4 | " in text
     assert "## The paper-scale campaign so far" in text and "| ppo | done |" in text
 
-
-def test_results_with_the_pilots_table(tmp_path, capsys):
-    run = tmp_path / "runs" / "quick"
-    _fake_run(run, "fig4", "quick")
-    pilots = tmp_path / "pilots"
-    assert cli.main(["results", "--out", str(run), "--pilots", str(pilots)]) == 2
-    assert "--pilots " in _err(capsys) and not (run / "RESULTS.md").exists()  # checked before writing
-    pilots.mkdir()
-    (pilots / "pilots.md").write_text("# Pilot lanes\n\n| fig | method |\n|---|---|\n| fig3 | lep |\n")
-    assert cli.main(["results", "--out", str(run), "--pilots", str(pilots)]) == 0
-    text = (run / "RESULTS.md").read_text()
-    assert f"## Pilots: lanes of the paper campaign trained on their own (`{pilots}`)" in text
-    assert "| fig3 | lep |" in text and "# Pilot lanes" not in text and f"--pilots {pilots}`" in text

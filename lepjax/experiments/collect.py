@@ -23,9 +23,11 @@ def _units_root(results) -> Path:
     return Path(results) / "units"
 
 
-def finished_train_units(results, config: K.CampaignConfig) -> list:
-    """(unit, its curves) of every finished train unit of the plan."""
-    from lepjax.experiments import campaign  # noqa: PLC0415
+def finished_train_units(results, config: K.CampaignConfig, with_pilots: bool = True) -> list:
+    """(unit, its curves) of every finished train unit of the plan, then (``with_pilots``) of every
+    finished pilot of ``config`` (``lepjax.experiments.pilots``); a lane may be in several: its first
+    counts (``lanes_of``)."""
+    from lepjax.experiments import campaign, pilots  # noqa: PLC0415
 
     root = _units_root(results)
     out = []
@@ -34,17 +36,27 @@ def finished_train_units(results, config: K.CampaignConfig) -> list:
             curves = records.load_npz(root / u.name / "curves.npz", f"unit {u.name}'s curves",
                                       fix=f"delete {root / u.name} and rerun the campaign to redo the unit")
             out.append((u, curves))
-    return out
+    return out + (pilots.finished(results, config) if with_pilots else [])
+
+
+def lanes_of(trained, fig: str):
+    """(lane, unit, curves, index in the unit) of ``fig``'s lanes (fig7: fig6's) in ``trained``
+    (``finished_train_units``), each lane once: from the first unit that has it."""
+    src = "fig6" if fig == "fig7" else fig
+    seen = set()
+    for u, curves in trained:
+        for j, ln in enumerate(u.lanes):
+            if ln.fig == src and ln not in seen:
+                seen.add(ln)
+                yield ln, u, curves, j
 
 
 def figure_groups(results, config: K.CampaignConfig, fig: str, trained=None) -> dict:
-    """{group: arrays} of ``fig``'s lanes in the finished units (fig7: fig6's lanes); empty if none."""
-    src = "fig6" if fig == "fig7" else fig
+    """{group: arrays} of ``fig``'s lanes in the finished units and pilots (fig7: fig6's lanes); empty
+    if none."""
     rows = {}
-    for u, curves in trained if trained is not None else finished_train_units(results, config):
-        for j, ln in enumerate(u.lanes):
-            if ln.fig == src:
-                rows.setdefault(ln.group, []).append((ln, curves, j))
+    for ln, _, curves, j in lanes_of(trained if trained is not None else finished_train_units(results, config), fig):
+        rows.setdefault(ln.group, []).append((ln, curves, j))
     out = {}
     for group, items in sorted(rows.items()):
         values = tuple(sorted({ln.value for ln, _, _ in items}))
@@ -92,7 +104,7 @@ def missing(results, config: K.CampaignConfig, figs=None, trained=None) -> dict:
     out = {}
     for fig in figs:
         src = "fig6" if fig == "fig7" else fig
-        n = sum(ln.fig == src for u, _ in trained for ln in u.lanes)
+        n = sum(1 for _ in lanes_of(trained, fig))
         want = expected_runs(config, fig)
         if n < want:
             out[fig] = (n, want, [u.name for u in campaign.plan(config) if u.kind == "train" and u.name not in done
@@ -115,7 +127,7 @@ def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = 
     """Figure, table and statistics of every figure of ``config`` (or ``figs``) whose lanes are all
     trained, into ``<results>/<fig>/``; returns {fig: statistics}. ``allow_partial``: also figures
     with some lanes still untrained (marked as such in the table)."""
-    from lepjax.experiments import report  # noqa: PLC0415
+    from lepjax.experiments import pilots, report  # noqa: PLC0415
 
     figs = figs or config_figures(config)
     trained = finished_train_units(results, config)
@@ -129,11 +141,12 @@ def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = 
             continue
         d = figure_dir(results, config, fig)
         d.mkdir(parents=True, exist_ok=True)
+        from_pilots = sum(u.name.startswith(pilots.PREFIX) for _, u, _, _ in lanes_of(trained, fig))
         meta = {"fig": fig, "preset": config.preset, "task": K.FIG_TASK[fig], "runs": n, "expected_runs": want,
-                "config": config.to_dict()}
+                "runs_from_pilots": from_pilots, "config": config.to_dict()}
         records.write_json(d / "config.json", meta)
         out[fig] = report.report(d, fig, groups, preset=config.preset, task=K.FIG_TASK[fig],
-                                 lep=leps.get(K.FIG_LEP[fig]), partial=n < want)
+                                 lep=leps.get(K.FIG_LEP[fig]), partial=n < want, pilot_runs=from_pilots)
     return out
 
 
@@ -173,4 +186,5 @@ def cost_table(rows) -> str:
     return "\n".join(lines) + f"\n\n{len(rows)} units, {total:.1f} minutes of wall time in all\n"
 
 
-__all__ = ["figure_dir", "cost_rows", "cost_table", "figure_groups", "finished_train_units", "lep_summaries", "plot", "expected_runs"]
+__all__ = ["figure_dir", "cost_rows", "cost_table", "figure_groups", "finished_train_units", "lanes_of", "lep_summaries",
+           "plot", "expected_runs", "config_figures", "missing"]
