@@ -474,6 +474,7 @@ def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registr
     if registry is None:
         registry = Registry(CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None)
     t0 = time.perf_counter()
+    meta = run_metadata({"preset": config.preset})  # the commit and device as the unit starts: what runs
     record = {"format": FORMAT, "name": unit.name, "kind": unit.kind, "program": unit.program, "digest": unit.digest,
               "deps": list(unit.deps), "lanes": [ln.to_json() for ln in unit.lanes], "spec": spec(config, unit),
               "devices": sharding.device_summary()["device_count"], "worker": worker, "start_unix_s": time.time()}
@@ -485,7 +486,7 @@ def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registr
             record["counts"] = run_lep(config, unit, list(sources), units_root, tmp, verbose)
         record["wall_s"] = time.perf_counter() - t0
         record["end_unix_s"] = time.time()
-        record.update(run_metadata({"preset": config.preset}))
+        record.update(meta)
     return record
 
 
