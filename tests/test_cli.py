@@ -201,3 +201,16 @@ def test_results_with_a_campaign_under_way(tmp_path, capsys):
     assert "| fig4 | " in text
     assert "## The paper-scale campaign so far" in text and "| ppo | done |" in text
 
+
+
+def test_results_give_no_verdict_for_a_figure_drawn_partial(tmp_path):
+    run = tmp_path / "runs" / "paper"
+    _fake_run(run, "fig4", "paper")
+    (run / "fig4" / "config.json").write_text(json.dumps({"config": {"preset": "paper"}, "runs": 24,
+                                                          "expected_runs": 90}))
+    (row,) = [r for r in results.rows(run) if r["fig"] == "fig4"]
+    assert row["ours"].startswith("PARTIAL (24 of 90 runs): ") and row["verdict"] == "none: runs still to train"
+    (run / "fig4" / "config.json").write_text(json.dumps({"config": {"preset": "paper"}, "runs": 90,
+                                                          "expected_runs": 90}))
+    (row,) = [r for r in results.rows(run) if r["fig"] == "fig4"]
+    assert not row["ours"].startswith("PARTIAL") and row["verdict"] != "none: runs still to train"

@@ -206,7 +206,7 @@ def rows(out_root) -> list:
     out = []
     for fig in experiments.FIGURES:
         d = experiments.run_dir(fig, out_root)
-        preset = "?"
+        preset, cfg = "?", {}
         if (d / "config.json").exists():
             cfg = read_json(d / "config.json", f"{fig} config", f"rerun lepjax reproduce {fig} --out {out_root} "
                             "(it rewrites {path})")
@@ -221,6 +221,9 @@ def rows(out_root) -> list:
             if path.exists():
                 ours, verdict = _kuka_row(fig, read_json(path, f"{fig} statistics",
                                                          f"rerun lepjax plot {fig} --out {out_root} (it rewrites {{path}})"))
+                runs, want = cfg.get("runs"), cfg.get("expected_runs")
+                if runs is not None and want is not None and runs < want:  # drawn with `lepjax plot --partial`
+                    ours, verdict = f"PARTIAL ({runs} of {want} runs): {ours}", "none: runs still to train"
         out.append({"fig": fig, "claim": CLAIMS[fig], "ours": ours, "verdict": verdict, "preset": preset,
                     "figure": str(d / f"{fig}.png")})
     if all(r["ours"] == NOT_RUN for r in out):
