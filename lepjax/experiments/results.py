@@ -162,7 +162,7 @@ def campaign_lines(results, preset: str = "paper") -> list:
         return []
     lines = ["", f"## The paper-scale campaign so far (`{results}`, preset `{preset}`)", "",
              f"{sum(r['state'] == 'done' for r in states)} of {len(states)} units done; the figures are drawn "
-             "once all their units are.", "",
+             "once all their runs are trained (by units or pilots; `lepjax plot FIG --partial` draws them before).", "",
              "| unit | state | device | wall s |", "|---|---|---|---:|"]
     lines += [f"| {r['name']} | {r['state']} | {r.get('device', '') or ''} | "
               f"{'' if r.get('wall_s') is None else round(r['wall_s'])} |" for r in states]
