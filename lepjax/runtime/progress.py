@@ -13,12 +13,14 @@ how long it has taken, and a bar per training loop.
 ``track(name, future, left)`` does compiling / compiled for a background compilation (a
 ``concurrent.futures.Future``); ``with progress.compile_step(name, left): fn.lower(...).compile()``
 for a compilation in this thread. Lines go to stderr (stdout stays for tables and results), each
-written whole under tqdm's lock; the heartbeat runs in one daemon thread, started on the first compilation and stopped by ``close``.
+written whole; the heartbeat runs in one daemon thread, started on the first compilation and stopped by ``close``.
 """
 import contextlib
 import sys
 import threading
 import time
+
+_LINE_LOCK = threading.Lock()  # every Progress's lines, whole
 
 HEARTBEAT_S = 15.0  # ours: often enough that a wait never looks hung, rare enough not to flood a log
 
@@ -56,13 +58,11 @@ class Progress:
         return self._stream if self._stream is not None else sys.stderr
 
     def _print(self, text: str) -> None:
-        """One whole line, under tqdm's lock: lines from several threads (compile callbacks, the heartbeat,
-        units side by side) never interleave, and a live bar is cleared first and redrawn after, so every
-        line starts at the start of a line in a log."""
+        """One whole line in one write, under ``_LINE_LOCK``: lines from several threads (compile
+        callbacks, the heartbeat, units side by side) never interleave. (Not tqdm's lock: with it, the
+        Ctrl-C test once did not exit, in a loaded full run; the cause is not known.)"""
         if self.enabled:
-            from tqdm.auto import tqdm  # noqa: PLC0415
-
-            with tqdm.external_write_mode(file=self.stream):
+            with _LINE_LOCK:
                 self.stream.write(text + "\n")
                 self.stream.flush()
 
