@@ -23,8 +23,8 @@ def _units_root(results) -> Path:
     return Path(results) / "units"
 
 
-def finished_train_units(results, config: K.CampaignConfig, with_pilots: bool = True) -> list:
-    """(unit, its curves) of every finished train unit of the plan, then (``with_pilots``) of every
+def finished_train_units(results, config: K.CampaignConfig) -> list:
+    """(unit, its curves) of every finished train unit of the plan, then of every
     finished pilot of ``config`` (``lepjax.experiments.pilots``); a lane may be in several: its first
     counts (``lanes_of``)."""
     from lepjax.experiments import campaign, pilots  # noqa: PLC0415
@@ -36,7 +36,7 @@ def finished_train_units(results, config: K.CampaignConfig, with_pilots: bool = 
             curves = records.load_npz(root / u.name / "curves.npz", f"unit {u.name}'s curves",
                                       fix=f"delete {root / u.name} and rerun the campaign to redo the unit")
             out.append((u, curves))
-    return out + (pilots.finished(results, config) if with_pilots else [])
+    return out + pilots.finished(results, config)
 
 
 def lanes_of(trained, fig: str):
