@@ -57,3 +57,27 @@ def test_campaign_lines_count_the_runs_of_the_finished_paper_units(tmp_path):
         row = next(x for x in lines if x.startswith(f"| {fig} | {task} | {group} |"))
         n, k = len(r), int(sum(x[0] for x in r))
         assert f"| {n} | {k} ({k / n:.0%}) | {np.mean([x[1] for x in r]):.3f} |" in row, row
+
+
+def test_campaign_lines_give_each_drawn_figure_its_row_and_a_partial_one_no_verdict(tmp_path):
+    """A figure drawn in the campaign's folder (here: stored statistics of fig 3 drawn from 40 of its 90
+    runs) gets its row after the units' and pilots' tables: PARTIAL, with no verdict."""
+    import json
+    import shutil
+
+    root = tmp_path / "paper"
+    shutil.copytree(results.PAPER_CAMPAIGN, root, ignore=shutil.ignore_patterns("fig[0-9]"))
+    assert not any("Figures drawn so far" in x for x in results.campaign_lines(root))
+    stats = {"DDPG Gaussian sigma=0.2": _row(0.67, 870_400, 793_600),
+             "DDPG + LEP h10": _row(0.83, 563_200, 571_733, speedup=(1.39, 0.94, 2.0), vs="DDPG Gaussian sigma=0.2"),
+             "PPO": _row(1.0, 102_400, 93_867)}
+    (root / "fig3").mkdir()
+    (root / "fig3" / "fig3_stats.json").write_text(json.dumps(stats))
+    (root / "fig3" / "config.json").write_text(json.dumps({"config": {"preset": "paper"}, "runs": 40, "expected_runs": 90}))
+    lines = results.campaign_lines(root)
+    head = lines.index(next(x for x in lines if x.startswith("### Figures drawn so far")))
+    assert lines[head + 2:head + 4] == ["| fig | ours | verdict |", "|---|---|---|"]
+    row = lines[head + 4]
+    assert row.startswith(f"| [fig3]({root / 'fig3' / 'fig3.png'}) | PARTIAL (40 of 90 runs): DDPG Gaussian sigma=0.2: solved 67%")
+    assert "LEP speed-up (RMST) vs DDPG Gaussian sigma=0.2: 1.39 [0.94, 2.00]" in row
+    assert row.endswith("| none: runs still to train |") and len(lines) == head + 5

@@ -148,8 +148,9 @@ def campaign_lines(results, preset: str = "paper") -> list:
     """Markdown lines on the ``preset`` campaign in ``results`` while its figures are not all drawn:
     each unit's state and device, and per (figure, task, method) of its finished train units the runs,
     how many were at or above the task's threshold at their last evaluation, and the mean final normalised
-    return; then the table of its pilots (``pilots.table``), if any. [] where ``results`` holds no
-    finished unit of it."""
+    return; then the table of its pilots (``pilots.table``), if any, and the row of each figure drawn
+    there so far (``rows``; a partial one has no verdict). [] where ``results`` holds no finished unit
+    of it."""
     from lepjax.experiments import campaign, configs
     from lepjax.runtime import records
 
@@ -188,7 +189,20 @@ def campaign_lines(results, preset: str = "paper") -> list:
     if pilots.finished(results, config):
         body = pilots.table(results, config).splitlines()[1:]  # its own title off
         lines += ["", f"### Pilots (`{pilots.root(results).parent}`)", *body]
+    drawn = [r for r in rows(results) if r["ours"] != NOT_RUN] if _any_drawn(results) else []
+    if drawn:
+        lines += ["", f"### Figures drawn so far (`lepjax plot FIG --out {results}`, `--partial` before all runs are "
+                  "trained)", "", "| fig | ours | verdict |", "|---|---|---|"]
+        lines += [f"| [{r['fig']}]({r['figure']}) | {r['ours']} | {r['verdict']} |" for r in drawn]
     return lines
+
+
+def _any_drawn(out_root) -> bool:
+    """Whether a figure's stored results (``rows``' inputs) exist under ``out_root``."""
+    from lepjax import experiments
+
+    return any((experiments.run_dir(f, out_root) / name).exists() for f in experiments.FIGURES
+               for name in (f"{f}_stats.json", "fig1_data.npz"))
 
 
 def _check_out(out_root) -> None:
