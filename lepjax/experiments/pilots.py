@@ -9,8 +9,9 @@ A lane's training key and task instance depend on the lane alone (``lanes.lane_k
 ``lanes.instance_params``), so over a short run a pilot lane is the campaign's lane up to float
 rounding (tests/test_campaign.py). Over a million steps that rounding grows, through the replay and
 the updates, into another run of the same instance and seed, not a copy (docs/campaign.md). A
-pilot's digest is that of its unit's and its lanes: pilots made with another config are not counted. ``collect`` draws a figure from the campaign's units and, for the
-lanes none of them has trained yet, from the pilots; its table says how many runs came from pilots.
+pilot's digest is that of its unit's and its lanes: pilots made with another config are not
+counted. ``collect`` draws a figure from the campaign's units and, for the lanes none of them has
+trained yet, from the pilots; its table says how many runs came from pilots.
 ``experiments/pilot_lanes.py`` is the command.
 """
 import dataclasses
