@@ -4,6 +4,7 @@ sharing one results folder, and claims that expire.
 
 The end-to-end runs use the ``tiny`` preset on fig 3 alone (one task: four small units), which
 compile in a few minutes on a 2-core CPU and then come from the persistent compilation cache."""
+import dataclasses
 import json
 import os
 import signal
@@ -82,6 +83,56 @@ def test_config_validation_and_set_parsing():
         configs.with_overrides(cfg, ["sedes=2"])
     with pytest.raises(ValueError, match="seeds=two"):
         configs.with_overrides(cfg, ["seeds=two"])
+
+
+def test_lep_fallback_is_per_stage_and_leaves_the_other_stages_digests():
+    """``fallback_unsolved`` names the LEP stages that may train on the best unsolved policies; turning
+    it on for lep2 keeps the digests of lep1 and of the units before it (done units stay valid)."""
+    from lepjax.experiments import units as U
+
+    paper = configs.preset("paper")
+    late = configs.with_overrides(paper, ["fallback_unsolved=lep2"])
+    assert (paper.fallback_unsolved, late.fallback_unsolved) == ((), ("lep2",))
+    assert configs.preset("tiny").fallback_unsolved == ("lep1", "lep2")
+    assert campaign._from_dict({**paper.to_dict(), "fallback_unsolved": True}).fallback_unsolved == ("lep1", "lep2")
+    before, after = ({u.name: u.digest for u in campaign.plan(c)} for c in (paper, late))
+    changed = {n for n in before if before[n] != after[n]}
+    assert changed == {"lep2", "lep2_ddpg"}
+    with pytest.raises(ValueError, match="unknown fallback_unsolved stage 'lep3'"):
+        configs.with_overrides(paper, ["fallback_unsolved=lep3"])
+    final = np.array([0.5, 0.7, 0.6, 0.1])  # none at the threshold 0.9
+    small = dataclasses.replace(late, min_policies=2, pipe_instances=4)
+    use, rec = U._select(final, 0.9, small, "lep2", "lep2 (circle)")
+    assert use.tolist() == [1, 2] and rec["fallback_used"] and rec["n_solved"] == 0
+    with pytest.raises(ValueError, match=r"lep1 \(reach\): only 0 of 4 .*--set fallback_unsolved=lep1,lep2"):
+        U._select(final, 0.9, small, "lep1", "lep1 (reach)")
+
+
+def test_a_failed_unit_stops_the_run_unless_keep_going(tmp_path, monkeypatch):
+    """By default a failed unit stops the run; with ``stop_on_error=False`` (``--keep-going``) the
+    units that do not need it still run, the failure is recorded, and the CLI exits with one line
+    naming it."""
+    import types
+
+    from lepjax import cli
+
+    def fake_run(config, unit, units_root, **kw):
+        if unit.name == "fig3-lep1":
+            raise ValueError("fig3-lep1 (reach): only 0 of 2 policies reached the threshold")
+        records.write_json(Path(units_root) / unit.name / "record.json", {"unit": unit.name, "wall_s": 0.0})
+        return {"wall_s": 0.0}
+
+    monkeypatch.setattr(campaign.U, "prepare_train", lambda *a, **k: types.SimpleNamespace(init=types.SimpleNamespace(n_devices=2)))
+    monkeypatch.setattr(campaign.U, "run", fake_run)
+    with pytest.raises(ValueError, match="only 0 of 2"):
+        campaign.run(tmp_path / "a", TINY3, verbose=False, parallel=1)
+    assert sorted(p.name for p in (tmp_path / "a" / "units").iterdir()) == ["fig3-ppo"]
+    out = campaign.run(tmp_path / "b", TINY3, verbose=False, parallel=1, stop_on_error=False)
+    assert out["ran"] == ["fig3-ppo", "fig3-noise"] and out["failed"] == ["fig3-lep1"] and not out["done"]
+    assert "only 0 of 2" in json.loads((tmp_path / "b" / "failed" / "fig3-lep1.json").read_text())["error"]
+    monkeypatch.setattr(collect, "plot", lambda *a, **k: {})
+    rc = cli.main(["campaign", "run", str(tmp_path / "c"), "--preset", "tiny", "--set", "figures=fig3", "--keep-going"])
+    assert rc != 0 and sorted(p.name for p in (tmp_path / "c" / "units").iterdir()) == ["fig3-noise", "fig3-ppo"]
 
 
 def test_claims_are_exclusive_and_expire(tmp_path):

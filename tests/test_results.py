@@ -24,6 +24,19 @@ def test_fig3_verdicts_from_the_speedup_ci_convergence_and_ppo():
     assert results._kuka_row("fig3", stats)[1].startswith("speed-up > 2x: not reproduced")
 
 
+def test_speedup_and_parity_are_inconclusive_where_neither_lep_nor_its_ddpg_solved():
+    """Both arms censored at the last step give an RMST ratio of exactly 1: no evidence of parity or of
+    a missing speed-up. PPO's claim is still judged."""
+    stats = {"DDPG Gaussian sigma=0.5": _row(0.0, math.inf, 1_024_000),
+             "DDPG + LEP h100": _row(0.0, math.inf, 1_024_000, speedup=(1.0, 1.0, 1.0), vs="DDPG Gaussian sigma=0.5"),
+             "PPO": _row(0.67, 819_200, 742_400)}
+    assert results._kuka_row("fig4", stats)[1] == f"speed-up > 2x: {results.NEITHER_SOLVED}; PPO fails: not reproduced"
+    assert results._kuka_row("fig5", stats)[1] == f"parity: {results.NEITHER_SOLVED}"
+    stats["DDPG Gaussian sigma=0.5"]["fraction_solved"] = 0.5  # DDPG solved some: LEP's zero counts
+    assert results._kuka_row("fig4", stats)[1].startswith("speed-up > 2x: not reproduced")
+    assert results._kuka_row("fig5", stats)[1] == "parity: reproduced"
+
+
 def test_fig7_pooled_methods_are_the_papers():
     stats = {"DDPG Gaussian (pooled)": _row(0.2, math.inf, 90_000),
              "DDPG + LEP h25 (pooled)": _row(0.8, 30_000, 40_000, speedup=(2.0, 1.5, 2.6), vs="DDPG Gaussian (pooled)"),

@@ -9,7 +9,8 @@
 #
 # start: installs the carried mujoco / mujoco-mjx wheels, copies the committed results folder to runs/gpu/
 # (ignored, so a later call's copy of the working tree leaves the worker's files alone), and starts
-# `lepjax campaign run` there as a detached process (setsid) with the budget BUDGET_S; collect: a later
+# `lepjax campaign run --keep-going` there as a detached process (setsid) with the budget BUDGET_S (a unit
+# that fails does not stop the units that do not need it); collect: a later
 # call on the same warm machine (within 30 s of the last) that waits for more units. Both poll for
 # finished units until CALL_S seconds have passed or the worker has exited, then print its log's tail
 # and the campaign status.
@@ -44,7 +45,7 @@ if [ "$MODE" = start ]; then
   fi
   mkdir -p "$RESULTS" "$WORK" && cp -rn "$RESULTS"/. "$WORK"/ && touch "$SENT"
   ls "$WORK/units" 2>/dev/null >> "$SENT"  # units that came with the results folder go back to nobody
-  setsid nohup python3 -m lepjax.cli campaign run "$WORK" --preset "$PRESET" "${SET_ARGS[@]}" --budget-s "$BUDGET" "${ONLY_ARGS[@]}" \
+  setsid nohup python3 -m lepjax.cli campaign run "$WORK" --preset "$PRESET" "${SET_ARGS[@]}" --budget-s "$BUDGET" "${ONLY_ARGS[@]}" --keep-going \
     > "$LOG" 2>&1 < /dev/null &
   echo $! > "$PID"
   echo "worker started: pid $(cat "$PID"), budget $BUDGET s"

@@ -121,14 +121,15 @@ def plan(config: K.CampaignConfig) -> list:
 
 # --------------------------------------------------------------------------- the results folder
 
-def _paths(results):
+def folders(results):
+    """The campaign's folders in ``results``: (units, claims, failed)."""
     r = Path(results)
     return r / "units", r / "claims", r / "failed"
 
 
 def check_folder(results, config: K.CampaignConfig, units=None) -> None:
     """ValueError if a finished unit in ``results`` was made with another config than the plan's."""
-    units_root, _, _ = _paths(results)
+    units_root, _, _ = folders(results)
     for u in units if units is not None else plan(config):
         if records.is_done(units_root, u.name):
             rec = records.read_record(units_root, u.name)
@@ -171,7 +172,7 @@ def status(results, config: K.CampaignConfig) -> list:
     """One row per planned unit: name, kind, program, lanes, deps, est_s, state ("done", "running",
     "ready", "waiting" for its inputs, "failed" last time and ready again), and the record's wall time."""
     units = plan(config)
-    units_root, claims_dir, failed_dir = _paths(results)
+    units_root, claims_dir, failed_dir = folders(results)
     live = claims.active(claims_dir)
     done = {u.name for u in units if records.is_done(units_root, u.name)}
     rows = []
@@ -268,7 +269,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     unknown = [n for n in (only or []) if n not in by_name]
     if unknown:
         raise ValueError(f"campaign: --only {' '.join(unknown)}: no such unit; `lepjax campaign plan` lists them")
-    units_root, claims_dir, failed_dir = _paths(results)
+    units_root, claims_dir, failed_dir = folders(results)
     check_folder(results, config, units)
     Path(results).mkdir(parents=True, exist_ok=True)
     _note_config(results, config)
@@ -466,4 +467,4 @@ def resolve_config(results, preset: str = None, pairs=()) -> K.CampaignConfig:
 
 
 
-__all__ = ["resolve_config", "recorded_configs", "config_key", "plan", "status", "status_table", "run", "check_folder", "default_parallel_units"]
+__all__ = ["resolve_config", "recorded_configs", "config_key", "folders", "plan", "status", "status_table", "run", "check_folder", "default_parallel_units"]

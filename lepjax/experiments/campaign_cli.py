@@ -18,12 +18,14 @@ def add_parser(sub, formatter=None, preset_help: str = "") -> None:
                    "is left of this many seconds (default: no budget)")
     c.add_argument("--only", nargs="*", default=None, metavar="UNIT", help="run: these units only, in this order (each still after its inputs)")
     c.add_argument("--max-units", type=int, default=None, help="run: at most this many units")
+    c.add_argument("--keep-going", action="store_true", help="run: after a unit fails, go on with the units "
+                   "that do not need it, then exit with an error naming the failed ones (default: stop at once)")
     c.add_argument("--worker", default=None, help="run: this worker's name in claims (default host:pid:random)")
     c.add_argument("--json", default=None, help="plan / status: also write the rows to this JSON file")
 
 
 def main(args) -> int:
-    from lepjax.experiments.campaign import plan, resolve_config, run, status, status_table  # noqa: PLC0415
+    from lepjax.experiments.campaign import folders, plan, resolve_config, run, status, status_table  # noqa: PLC0415
     from lepjax.runtime import records  # noqa: PLC0415
 
     config = resolve_config(args.results, args.preset, args.set)
@@ -42,13 +44,18 @@ def main(args) -> int:
 
         with Progress() as progress:
             out = run(args.results, config, budget_s=args.budget_s, only=args.only, max_units=args.max_units,
-                      worker=args.worker, progress=progress)
+                      worker=args.worker, progress=progress, stop_on_error=not args.keep_going)
         figs = collect.plot(args.results, config)
         print(f"ran {out['ran'] or 'nothing'}; " + (f"left for a later budget: {out['skipped_budget']}; "
               if out["skipped_budget"] else "") + ("all units done" if out["done"] else "units left")
               + (f"; figures written: {sorted(figs)}" if figs else ""))
         rows = status(args.results, config)
         print(status_table(rows))
+        if out["failed"]:  # --keep-going: the others ran
+            failed_dir = folders(args.results)[2]
+            raise ValueError(f"units failed: {', '.join(out['failed'])} (their errors: "
+                             f"{', '.join(str(failed_dir / f'{n}.json') for n in out['failed'])}); "
+                             "fix the cause and run again to retry them")
     if args.json:
         records.write_json(args.json, {"preset": config.preset, "rows": rows})
     return 0

@@ -58,6 +58,7 @@ PAPER_LEP_H = 25  # the pipeline's own LEP window (ours: the middle of the h gri
 PAPER_LEP_HIDDEN = 128  # LSTM units (ours, lepjax.lep.model.DEFAULT_HIDDEN)
 PAPER_LEP_STEPS = 20_000  # LEP gradient steps (ours)
 LILLICRAP_OU_SIGMA = 0.2  # Lillicrap et al. 2016 Sec. 7: OU theta 0.15, sigma 0.2 (the sensitivity row)
+LEP_STAGES = ("lep1", "lep2")  # the pipeline's LEP units (paper Sec. II-C: LEP1 from PPO, LEP2 from DDPG + LEP1)
 UNIT_MEMORY_GIB = 60.0
 """Train state per unit program (ours): an 80 GB H100 leaves about 79 GiB to XLA, and the rest is
 for temporaries and the evaluation."""
@@ -103,7 +104,10 @@ class CampaignConfig:
     rollout_episodes: int = PAPER_ROLLOUT_EPISODES
     solved_only: bool = True
     min_policies: int = PAPER_MIN_POLICIES
-    fallback_unsolved: bool = False
+    fallback_unsolved: tuple = dataclasses.field(default=(), metadata={"items": str})
+    """The LEP stages ("lep1", "lep2") that, where fewer than ``min_policies`` pipeline policies solved
+    their task, train on the ``min_policies`` best by final return instead (the unit records it);
+    other stages fail then. A bool in older records: true is both stages."""
     pipe_lep_h: int = PAPER_LEP_H
     lep_hidden: int = PAPER_LEP_HIDDEN
     lep_steps: int = PAPER_LEP_STEPS
@@ -153,6 +157,11 @@ class CampaignConfig:
             raise ValueError(f"{WHO}: lep_h must be distinct positive ints, got {list(hs)}")
         object.__setattr__(self, "lep_h", hs)
         V.one_of(WHO, "replay_dtype", self.replay_dtype, ("float32", "float16"))
+        fb = self.fallback_unsolved
+        fb = LEP_STAGES if fb is True else () if fb is False else tuple(fb)
+        for stage in fb:
+            V.one_of(WHO, "fallback_unsolved stage", stage, LEP_STAGES)
+        object.__setattr__(self, "fallback_unsolved", tuple(s for s in LEP_STAGES if s in fb))
         for name in ("total_steps", "pipe_steps"):
             if getattr(self, name) % self.eval_every:
                 raise ValueError(f"config: {name} {getattr(self, name)} must be a multiple of eval_every {self.eval_every}")
@@ -196,7 +205,7 @@ _TINY = dict(
     instances=(1, 1, 1, 1), seeds=1, total_steps=400, eval_every=200, eval_episodes=1, gaussian=(0.2,), ou=(),
     lep_h=(10,), ppo=True, ddpg_num_envs=1, ddpg_train_steps=10, ddpg_batch_size=32, replay_dtype="float32",
     ppo_num_envs=1, ppo_n_steps=200, ppo_minibatches=4, ppo_epochs=1, pipe_instances=2, pipe_steps=400,
-    rollout_episodes=2, min_policies=2, fallback_unsolved=True, pipe_lep_h=10, lep_hidden=16, lep_steps=40,
+    rollout_episodes=2, min_policies=2, fallback_unsolved=LEP_STAGES, pipe_lep_h=10, lep_hidden=16, lep_steps=40,
     lep_eval_every=20, lep_batch=16, lep_val_frac=0.25, lep_val_windows=64, cpu_fast_compile=True)
 PRESETS = {
     "tiny": _TINY,
@@ -207,7 +216,7 @@ PRESETS = {
         instances=(2, 2, 2, 2), seeds=1, total_steps=102_400, eval_every=12_800, eval_episodes=2, gaussian=(0.2,),
         ou=(), lep_h=(25,), ddpg_num_envs=1, ddpg_train_steps=50, replay_dtype="float32", ppo_num_envs=1,
         ppo_n_steps=256, ppo_minibatches=4, ppo_epochs=4, pipe_instances=2, pipe_steps=102_400, rollout_episodes=6,
-        min_policies=2, fallback_unsolved=True, lep_hidden=64, lep_steps=2000, lep_eval_every=250,
+        min_policies=2, fallback_unsolved=LEP_STAGES, lep_hidden=64, lep_steps=2000, lep_eval_every=250,
         lep_val_frac=0.25, lep_val_windows=512, chunk_evals=2),
     "paper": dict(),
     "paper3": dict(seeds=3, pink=SIGMA_GRID, gsde=SIGMA_GRID, param_noise=SIGMA_GRID, lillicrap=True),
@@ -330,8 +339,8 @@ def parse_value(cls, key: str, text: str):
             return text.lower() in ("true", "1")
         if f.type in (tuple, "tuple"):
             items = [v.strip() for v in text.split(",") if v.strip()]
-            kind = str if default and isinstance(default[0], str) else int if (
-                default and all(isinstance(v, int) for v in default)) else float
+            kind = f.metadata.get("items") or (str if default and isinstance(default[0], str) else int if (
+                default and all(isinstance(v, int) for v in default)) else float)
             return tuple(kind(v) for v in items)
         if f.type in (int, "int"):
             return int(text)

@@ -16,6 +16,8 @@ drift from the numbers:
   * "PPO fails": reproduced if PPO solved none of its runs; "converges": every method's mean curve
     crosses the threshold; "tighter final distribution": LEP's final-return IQR < DDPG's;
   * a figure where no run of any method reached the threshold: inconclusive (every claim is relative);
+    where only LEP and the DDPG it is compared with both never did, their speed-up and parity
+    claims are inconclusive (RMSTs censored at the last step compare nothing), the others judged;
   * Fig. 1: state-only circular variance > STATE_ONLY_NEAR_UNIFORM and the history-conditioned one at
     k = 1 below half of it (analytic and learned).
 """
@@ -27,6 +29,7 @@ import numpy as np
 from lepjax.errors import UserError
 from lepjax.io import atomic_write_text, check_writable, load_npz, read_json
 
+NEITHER_SOLVED = "inconclusive (neither LEP nor the DDPG it is compared with reached the threshold)"
 NOT_RUN = "not run"  # the "ours" cell of a figure without stored data
 PAPER_SCALE = ("paper", "paper3")  # presets at the paper's scale (the others are small runs)
 
@@ -77,12 +80,14 @@ def _kuka_row(fig, stats):
     ppo = paper.get("PPO")
     if all(r["fraction_solved"] == 0 for r in paper.values()):
         return "; ".join(parts), "inconclusive: no run of any method reached the threshold"
+    censored = NEITHER_SOLVED if sp and stats[lep]["fraction_solved"] == 0 == stats[stats[lep]["vs"]][
+        "fraction_solved"] else None
     if fig in ("fig3", "fig4", "fig6"):
         factor = SPEEDUP_FACTOR[fig]
-        verdicts.append(f"speed-up > {factor:g}x: {_speed_verdict(sp, factor)}")
+        verdicts.append(f"speed-up > {factor:g}x: {censored or _speed_verdict(sp, factor)}")
     if fig == "fig5":
-        verdicts.append("parity: " + ("no LEP / DDPG pair" if sp is None else
-                                      "reproduced" if sp["lo"] <= 1.0 <= sp["hi"] else "not reproduced"))
+        parity = "no LEP / DDPG pair" if sp is None else "reproduced" if sp["lo"] <= 1.0 <= sp["hi"] else "not reproduced"
+        verdicts.append(f"parity: {censored or parity}")
     if fig == "fig3":
         conv = all(np.isfinite(r["mean_curve_crossing"]) for r in paper.values())
         verdicts.append(f"all converge: {'reproduced' if conv else 'not reproduced'}")
@@ -144,6 +149,18 @@ def _fig1_row(d):
 PAPER_CAMPAIGN = "experiments/results/paper"  # where the paper-scale units are committed (docs/campaign.md)
 
 
+def _recorded_config(results, preset: str):
+    """The all-figures ``preset`` config ``results/campaign.json`` records (its ``--set`` overrides
+    included), else the preset's own."""
+    from lepjax.experiments import campaign, configs
+
+    try:
+        recorded = [c for c in campaign.recorded_configs(results, preset) if c.figures == configs.FIGS]
+    except ValueError:  # no campaign.json
+        recorded = []
+    return recorded[0] if recorded else configs.preset(preset)
+
+
 def campaign_lines(results, preset: str = "paper") -> list:
     """Markdown lines on the ``preset`` campaign in ``results`` while its figures are not all drawn:
     each unit's state and device, and per (figure, task, method) of its finished train units the runs,
@@ -151,13 +168,13 @@ def campaign_lines(results, preset: str = "paper") -> list:
     return; then the table of its pilots (``pilots.table``), if any, and the row of each figure drawn
     there so far (``rows``; a partial one has no verdict). [] where ``results`` holds no finished unit
     of it."""
-    from lepjax.experiments import campaign, configs
+    from lepjax.experiments import campaign
     from lepjax.runtime import records
 
     units_root = Path(results) / "units"
     if not units_root.is_dir():
         return []
-    config = configs.preset(preset)
+    config = _recorded_config(results, preset)
     states = campaign.status(results, config)
     if not any(r["state"] == "done" for r in states):
         return []
@@ -189,20 +206,12 @@ def campaign_lines(results, preset: str = "paper") -> list:
     if pilots.finished(results, config):
         body = pilots.table(results, config).splitlines()[1:]  # its own title off
         lines += ["", f"### Pilots (`{pilots.root(results).parent}`)", *body]
-    drawn = [r for r in rows(results) if r["ours"] != NOT_RUN] if _any_drawn(results) else []
+    drawn = [r for r in rows(results, allow_empty=True) if r["ours"] != NOT_RUN]
     if drawn:
         lines += ["", f"### Figures drawn so far (`lepjax plot FIG --out {results}`, `--partial` before all runs are "
                   "trained)", "", "| fig | ours | verdict |", "|---|---|---|"]
         lines += [f"| [{r['fig']}]({r['figure']}) | {r['ours']} | {r['verdict']} |" for r in drawn]
     return lines
-
-
-def _any_drawn(out_root) -> bool:
-    """Whether a figure's stored results (``rows``' inputs) exist under ``out_root``."""
-    from lepjax import experiments
-
-    return any((experiments.run_dir(f, out_root) / name).exists() for f in experiments.FIGURES
-               for name in (f"{f}_stats.json", "fig1_data.npz"))
 
 
 def _check_out(out_root) -> None:
@@ -211,9 +220,9 @@ def _check_out(out_root) -> None:
                         "(e.g. runs/quick)")
 
 
-def rows(out_root) -> list:
+def rows(out_root, allow_empty: bool = False) -> list:
     """One row per figure from the stored data under ``out_root``; UserError if it is not a folder or
-    holds no figure's results."""
+    (unless ``allow_empty``) holds no figure's results."""
     from lepjax import experiments
 
     _check_out(out_root)
@@ -240,7 +249,7 @@ def rows(out_root) -> list:
                     ours, verdict = f"PARTIAL ({runs} of {want} runs): {ours}", "none: runs still to train"
         out.append({"fig": fig, "claim": CLAIMS[fig], "ours": ours, "verdict": verdict, "preset": preset,
                     "figure": str(d / f"{fig}.png")})
-    if all(r["ours"] == NOT_RUN for r in out):
+    if not allow_empty and all(r["ours"] == NOT_RUN for r in out):
         raise UserError(f"--out {out_root}: no figure has results there (no <fig>_stats.json or fig1_data.npz); "
                         f"run `lepjax reproduce FIG --out {out_root}` first, or give the folder that has them")
     return out

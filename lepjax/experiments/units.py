@@ -77,10 +77,10 @@ def spec(config: K.CampaignConfig, unit: Unit) -> dict:
     common_fields = {"seed": c.seed, "instance_seed": c.instance_seed, "pipe_instance_seed": c.pipe_instance_seed,
                      "eval_every": c.eval_every, "eval_episodes": c.eval_episodes}
     if unit.kind == "lep":
-        fields = ("rollout_episodes", "solved_only", "min_policies", "fallback_unsolved", "lep_hidden", "lep_steps",
+        fields = ("rollout_episodes", "solved_only", "min_policies", "lep_hidden", "lep_steps",
                   "lep_eval_every", "lep_batch", "lep_lr", "lep_val_frac", "lep_val_windows")
         return {"kind": "lep", "program": unit.program, "hs": list(c.lep_hs()), **common_fields,
-                **{f: getattr(c, f) for f in fields}}
+                **{f: getattr(c, f) for f in fields}, "fallback_unsolved": unit.program in c.fallback_unsolved}
     steps = sorted({LN.steps_of(c, ln) for ln in unit.lanes})
     out = {"kind": "train", "program": unit.program, "steps": steps, **common_fields,
            "lanes": [ln.to_json() for ln in unit.lanes]}
@@ -341,8 +341,8 @@ def load_policies(config: K.CampaignConfig, units_root, unit: Unit) -> dict:
 
 # --------------------------------------------------------------------------- lep units
 
-def _select(final: np.ndarray, thr: float, config: K.CampaignConfig, who: str):
-    """Indices of the policies whose trajectories count, and the record of the choice."""
+def _select(final: np.ndarray, thr: float, config: K.CampaignConfig, stage: str, who: str):
+    """Indices of the policies whose trajectories count for LEP ``stage``, and the record of the choice."""
     n = len(final)
     solved = np.flatnonzero(final >= thr)
     fallback = False
@@ -350,14 +350,15 @@ def _select(final: np.ndarray, thr: float, config: K.CampaignConfig, who: str):
         use = np.arange(n)
     elif len(solved) >= config.min_policies:
         use = solved
-    elif config.fallback_unsolved:
+    elif stage in config.fallback_unsolved:
         fallback = True
         use = np.sort(np.argsort(-final, kind="stable")[:max(config.min_policies, len(solved))])
     else:
         raise ValueError(
             f"{who}: only {len(solved)} of {n} policies reached the threshold {thr:.3f} (normalised final return), "
             f"fewer than min_policies={config.min_policies}; train longer (--set pipe_steps=...), lower min_policies, "
-            "or set fallback_unsolved=true to use the best policies anyway (recorded as such)")
+            f"or --set fallback_unsolved={','.join(sorted({*config.fallback_unsolved, stage}))} to use the best "
+            "policies anyway (recorded as such)")
     return use, {"threshold": float(thr), "n_policies": int(n), "n_solved": int(len(solved)), "n_used": int(len(use)),
                  "fallback_used": fallback, "used": use.tolist(), "final_normalised": final.tolist()}
 
@@ -418,7 +419,8 @@ def run_lep(config: K.CampaignConfig, unit: Unit, sources: list, units_root, out
         pol = load_policies(config, units_root, src)
         for task in sorted({ln.task for ln in pol["lanes"]}):
             idx_task = [j for j, ln in enumerate(pol["lanes"]) if ln.task == task]
-            use, rec = _select(pol["final_normalised"][idx_task], envs.threshold(task), config, f"{unit.name} ({task})")
+            use, rec = _select(pol["final_normalised"][idx_task], envs.threshold(task), config, unit.program,
+                               f"{unit.name} ({task})")
             chosen = [idx_task[j] for j in use]
             r = rollouts(config, pol, chosen, jax.random.fold_in(k_roll, C.TASKS.index(task)))
             ret_n = r.pop("reward").sum(-1) / C.EPISODE_STEPS[task]
