@@ -94,3 +94,32 @@ def test_campaign_lines_give_each_drawn_figure_its_row_and_a_partial_one_no_verd
     assert row.startswith(f"| [fig3]({root / 'fig3' / 'fig3.png'}) | PARTIAL (40 of 90 runs): DDPG Gaussian sigma=0.2: solved 67%")
     assert "LEP speed-up (RMST) vs DDPG Gaussian sigma=0.2: 1.39 [0.94, 2.00]" in row
     assert row.endswith("| none: runs still to train |") and len(lines) == head + 5
+
+
+def test_a_figure_the_campaign_drew_from_all_its_runs_replaces_the_small_runs_row(tmp_path):
+    """RESULTS.md's claims table takes a figure's row from the paper-scale campaign once that figure is
+    drawn there from all its runs; a partial one leaves the small run's row in the table."""
+    import json
+    import shutil
+
+    root, quick = tmp_path / "paper", tmp_path / "quick"
+    shutil.copytree(results.PAPER_CAMPAIGN, root, ignore=shutil.ignore_patterns("fig[0-9]"))
+    small = {"DDPG Gaussian sigma=0.2": _row(0.0, math.inf, 102_400),
+             "DDPG + LEP h25": _row(0.0, math.inf, 102_400, speedup=(1.0, 1.0, 1.0), vs="DDPG Gaussian sigma=0.2"),
+             "PPO": _row(0.5, 51_200, 80_000)}
+    big = {"DDPG Gaussian sigma=0.3": _row(0.5, 870_400, 836_267),
+           "DDPG + LEP h10": _row(0.83, 460_800, 571_733, speedup=(1.46, 1.13, 1.94), vs="DDPG Gaussian sigma=0.3"),
+           "PPO": _row(1.0, 102_400, 93_867)}
+    for folder, preset, runs in ((quick, "quick", {"fig3": 6, "fig4": 6}), (root, "paper", {"fig3": 90, "fig4": 40})):
+        for fig, n in runs.items():
+            (folder / fig).mkdir(parents=True)
+            (folder / fig / f"{fig}_stats.json").write_text(json.dumps(big if preset == "paper" else small))
+            (folder / fig / "config.json").write_text(json.dumps({"config": {"preset": preset}, "runs": n,
+                                                                   "expected_runs": 90 if preset == "paper" else n}))
+    text = results.write_results(quick, tmp_path / "RESULTS.md", campaign=root)
+    fig3 = next(x for x in text.splitlines() if x.startswith("| fig3 |"))
+    fig4 = next(x for x in text.splitlines() if x.startswith("| fig4 |"))
+    assert f"| paper | [figure]({root / 'fig3' / 'fig3.png'}): DDPG Gaussian sigma=0.3: solved 50%" in fig3
+    assert fig3.endswith("| speed-up > 2x: not reproduced; all converge: reproduced; PPO slower: not reproduced |")
+    assert f"| quick | [figure]({quick / 'fig4' / 'fig4.png'}): DDPG Gaussian sigma=0.2: solved 0%" in fig4
+    assert results.held_results(text) == {"fig3": "paper", "fig4": "quick"}
