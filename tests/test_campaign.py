@@ -563,3 +563,25 @@ def test_on_a_cpu_programs_compile_one_at_a_time_in_plan_order(tmp_path, monkeyp
     assert events.index(("start", "fig3-lep1_ddpg")) > events.index(("fig3-lep1_ddpg", "chunk"))
     assert looks[0] < 400, f"{looks[0]} looks at the units' records in a few seconds"
 
+
+
+def test_compare_sensitivity_sets_each_pilot_lane_beside_the_same_lane_of_the_base_campaign():
+    """experiments/compare_sensitivity.py on the committed sensitivity folder: one row per pilot lane,
+    its base value read from the base campaign's unit holding that lane, and the changed field named."""
+    sys.path.insert(0, str(REPO / "experiments"))
+    import compare_sensitivity
+
+    folder, base = REPO / "experiments/results/sensitivity/ddpg_train_steps_800", REPO / "experiments/results/paper"
+    text = compare_sensitivity.compare(folder, base)
+    assert "Changed: `ddpg_train_steps` 200 -> 800." in text
+    cfg = campaign.recorded_configs(folder, "paper")[0]
+    base_cfg = campaign.recorded_configs(base, "paper")[0]
+    base_units = collect.finished_train_units(base, base_cfg)
+    lanes = [(u, c, j) for u, c in pilots.finished(folder, cfg) for j in range(len(u.lanes))]
+    assert lanes
+    for u, c, j in lanes:
+        ln = u.lanes[j]
+        _, _, bc, bj = next(x for x in collect.lanes_of(base_units, ln.fig) if x[0] == ln)
+        row = f"| {ln.fig} | {ln.method} | {ln.value:g} | {ln.instance} | {bc['curve_normalised'][bj][-1]:.3f} | " \
+              f"{c['curve_normalised'][j][-1]:.3f} |"
+        assert row in text, row

@@ -1,0 +1,91 @@
+"""Set the pilot lanes of a sensitivity folder (a campaign config with some fields changed, trained as
+pilots) beside the same lanes of the base campaign, lane by lane, and write ``<folder>/compare.md``.
+
+    python experiments/compare_sensitivity.py experiments/results/sensitivity/ddpg_train_steps_800
+
+A lane is the same run in both folders but for the changed fields: the same training key, task
+instance, method and value (``lanes.Lane``). Per lane: the final and the best normalised return and
+the env steps of the first evaluation at the threshold, in each folder; per (figure, method, value):
+the runs, how many reached the threshold at all, and the mean final return with the mean of the
+per-lane differences. The fields that differ are read from the two ``campaign.json`` files.
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from lepjax.experiments import campaign, collect, pilots
+from lepjax.io import atomic_write_text, check_writable
+
+
+def _first(curve, steps, thr):
+    hit = np.flatnonzero(np.asarray(curve) >= thr)
+    return f"{int(steps[hit[0]]):,}" if hit.size else "never"
+
+
+def compare(folder, base, preset: str = "paper") -> str:
+    """compare.md's text for the pilots of ``folder`` against the units (and pilots) of ``base``."""
+    cfg = campaign.recorded_configs(folder, preset)
+    base_cfg = campaign.recorded_configs(base, preset)
+    if len(cfg) != 1 or len(base_cfg) != 1:
+        raise ValueError(f"{folder} and {base} must each record one {preset} config; they record {len(cfg)} and "
+                         f"{len(base_cfg)}")
+    cfg, base_cfg = cfg[0], base_cfg[0]
+    a, b = cfg.to_dict(), base_cfg.to_dict()
+    changed = {k: (b[k], a[k]) for k in a if a[k] != b[k]}
+    base_runs = {ln: (curves, j) for ln, _, curves, j in
+                 (x for fig in ("fig3", "fig4", "fig5", "fig6") for x in collect.lanes_of(
+                     collect.finished_train_units(base, base_cfg), fig))}
+    rows, groups = [], {}
+    for unit, curves in pilots.finished(folder, cfg):
+        steps = np.asarray(curves["eval_steps"])
+        for j, ln in enumerate(unit.lanes):
+            if ln not in base_runs:
+                continue
+            bc, bj = base_runs[ln]
+            thr = float(curves["threshold"][j])
+            new, old = np.asarray(curves["curve_normalised"][j]), np.asarray(bc["curve_normalised"][bj])
+            rows.append(f"| {ln.fig} | {ln.method} | {ln.value:g} | {ln.instance} | {old[-1]:.3f} | {new[-1]:.3f} | "
+                        f"{old.max():.3f} | {new.max():.3f} | {_first(old, steps, thr)} | {_first(new, steps, thr)} |")
+            groups.setdefault((ln.fig, ln.method, ln.value), []).append((old, new, thr))
+    if not rows:
+        raise ValueError(f"{folder}: no finished pilot there has a lane that {base} has trained")
+    what = ", ".join(f"`{k}` {v[0]} -> {v[1]}" for k, v in changed.items()) or "nothing"
+    lines = [f"# `{folder}` against `{base}`", "", f"Changed: {what}. Written by "
+             f"`python experiments/compare_sensitivity.py {folder}`.", "",
+             "| fig | method | value | runs | reached the threshold (base / here) | final mean (base / here) | "
+             "mean final difference (here - base) |", "|---|---|---:|---:|---|---|---:|"]
+    for (fig, method, value), g in sorted(groups.items()):
+        old = np.array([x[0] for x in g])
+        new = np.array([x[1] for x in g])
+        thr = np.array([x[2] for x in g])[:, None]
+        lines.append(f"| {fig} | {method} | {value:g} | {len(g)} | {int((old >= thr).any(1).sum())} / "
+                     f"{int((new >= thr).any(1).sum())} | {old[:, -1].mean():.3f} / {new[:, -1].mean():.3f} | "
+                     f"{(new[:, -1] - old[:, -1]).mean():+.3f} |")
+    lines += ["", "Per lane (normalised return; the first evaluation at the threshold in env steps):", "",
+              "| fig | method | value | instance | final base | final here | best base | best here | first base | "
+              "first here |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|", *sorted(rows)]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("folder", help="the sensitivity folder (its campaign.json and pilots)")
+    ap.add_argument("--base", default="experiments/results/paper", help="the campaign it varies")
+    ap.add_argument("--preset", default="paper")
+    args = ap.parse_args(argv)
+    out = Path(args.folder) / "compare.md"
+    try:
+        check_writable(out, "compare.md", kind="file")
+        text = compare(args.folder, args.base, args.preset)
+    except ValueError as e:
+        print(f"compare_sensitivity: {e}", file=sys.stderr)
+        return 1
+    atomic_write_text(out, text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
