@@ -30,8 +30,8 @@ from lepjax.errors import UserError
 from lepjax.io import atomic_write_text, check_writable, load_npz, read_json
 
 NEITHER_SOLVED = "inconclusive (neither LEP nor the DDPG it is compared with reached the threshold)"
-NOT_RUN = "not run"
-PARTIAL_VERDICT = "none: runs still to train"  # a figure drawn with `lepjax plot --partial`  # the "ours" cell of a figure without stored data
+NOT_RUN = "not run"  # the "ours" cell of a figure without stored data
+PARTIAL_VERDICT = "none: runs still to train"  # a figure drawn with `lepjax plot --partial`
 PAPER_SCALE = ("paper", "paper3")  # presets at the paper's scale (the others are small runs)
 
 STATE_ONLY_NEAR_UNIFORM = 0.8  # ours: circular variance 1 = uniform; 0.8 = "near uniform"
@@ -81,8 +81,8 @@ def _kuka_row(fig, stats):
     ppo = paper.get("PPO")
     if all(r["fraction_solved"] == 0 for r in paper.values()):
         return "; ".join(parts), "inconclusive: no run of any method reached the threshold"
-    censored = NEITHER_SOLVED if sp and stats[lep]["fraction_solved"] == 0 == stats[stats[lep]["vs"]][
-        "fraction_solved"] else None
+    versus = stats.get(stats[lep].get("vs"), {}) if sp else {}
+    censored = NEITHER_SOLVED if sp and stats[lep]["fraction_solved"] == 0 == versus.get("fraction_solved") else None
     if fig in ("fig3", "fig4", "fig6"):
         factor = SPEEDUP_FACTOR[fig]
         verdicts.append(f"speed-up > {factor:g}x: {censored or _speed_verdict(sp, factor)}")
