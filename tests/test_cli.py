@@ -168,10 +168,12 @@ def test_results_never_replaces_a_file_with_less(tmp_path, capsys, monkeypatch):
     _fake_run(tmp_path / "runs" / "quick", "fig4", "quick")
     assert cli.main(["results"]) == 0
     assert "| fig4 | " in (tmp_path / "runs" / "quick" / "RESULTS.md").read_text() and tracked.read_text() == before
-    # writing it over the tracked file would drop fig1, fig3, fig5-7: refused unless --force
+    # writing it over the tracked file would drop the other figures (and a paper-scale fig4): refused
+    # unless --force
     assert cli.main(["results", "--path", "RESULTS.md"]) == 2
     err = _err(capsys)
-    assert "--path RESULTS.md holds results for fig1, fig3, fig5, fig6, fig7" in err and "--force" in err
+    lost = [f for f, preset in results.held_results(before).items() if f != "fig4" or preset in results.PAPER_SCALE]
+    assert len(lost) >= 5 and f"--path RESULTS.md holds results for {', '.join(lost)}" in err and "--force" in err
     assert tracked.read_text() == before
     assert cli.main(["results", "--path", "RESULTS.md", "--force"]) == 0
     assert results.held_results(tracked.read_text()) == {"fig4": "quick"}
