@@ -471,17 +471,22 @@ def test_a_lane_trains_the_same_in_a_merged_program_as_alone(one_call, tmp_path,
 
 
 def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
-    """Every committed paper unit's wall time (experiments/results/paper, a GPU) within 15 % of the
-    plan's estimate, so the budget a device call gives a worker starts only units that fit."""
-    cfg = configs.preset("paper")
-    root = REPO / "experiments" / "results" / "paper" / "units"
+    """Every committed paper unit (experiments/results/paper) made with the config that folder records,
+    and each one trained on a GPU within 15 % of the plan's estimate, so the budget a device call gives
+    a worker starts only units that fit (a unit trained elsewhere, e.g. lep2 on a CPU, is not timed)."""
+    results_dir = REPO / "experiments" / "results" / "paper"
+    cfg = next(c for c in campaign.recorded_configs(results_dir, "paper") if c.figures == configs.FIGS)
+    root = results_dir / "units"
     by_name = {u.name: u for u in campaign.plan(cfg)}
     done = [d.name for d in sorted(root.iterdir()) if (d / "record.json").exists()]
-    assert {"ppo", "lep1"} <= set(done)  # committed from the first GPU runs
+    on_gpu = [n for n in done if "H100" in records.read_record(root, n)["device"]
+              or "H200" in records.read_record(root, n)["device"]]
+    assert {"ppo", "lep1", "lep1_ddpg", "noise.0"} <= set(on_gpu)  # committed from the GPU runs
     for name in done:
         rec = records.read_record(root, name)
         assert rec["digest"] == by_name[name].digest, f"{name}: made with another config"
-        assert "H100" in rec["device"] or "H200" in rec["device"], rec["device"]
+        if name not in on_gpu:
+            continue
         est = by_name[name].est_s
         if rec["kind"] == "lep":  # its LEPs in one program, or (recorded before) one program per h
             est = costs.lep_estimate_s(cfg, together=rec["counts"].get("lep_fit") == "together")
