@@ -138,3 +138,17 @@ def test_bench_lep_fit_times_both_fits_and_refuses_a_bad_chunk(tmp_path):
     assert (one["mode"], together["mode"]) == ("one_by_one", "together") and one["hs"] == [2, 5]
     np.testing.assert_allclose(one["final_val_nll"], together["final_val_nll"], rtol=1e-4, atol=1e-5)
     assert ratio["wall_ratio_together"] == pytest.approx(together["wall_s"] / one["wall_s"])
+
+
+def test_probe_physics_times_a_table_free_task(tmp_path, monkeypatch):
+    """``probe_physics`` builds every variant from the scene with the table, which every task's env uses:
+    a reach row (no table contact) is timed, where the arm-alone model once raised an IndexError."""
+    from pathlib import Path  # noqa: PLC0415
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "experiments" / "bench"))
+    out = tmp_path / "physics.json"
+    assert _bench_script("probe_physics").main(
+        ["--variants", "base", "--tasks", "reach", "--batches", "2", "--chunk", "2", "--target-s", "0.001",
+         "--max-chunks", "1", "--repeats", "1", "--out", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["rows"]
+    assert (row["task"], row["batch"], row["contact_frac"]) == ("reach", 2, 0.0) and row["ms_per_ctrl_step"] > 0

@@ -44,7 +44,7 @@ class VariantEnv(KukaEnv):
         self.variant = variant
         parts = variant.split("+")
         self.owngrav = "owngrav" in parts
-        spec = mujoco.MjSpec.from_file(str(A.TABLE_XML if self.has_table else A.FREE_XML))
+        spec = mujoco.MjSpec.from_file(str(A.TABLE_XML))  # the scene every task's env uses (arm.py)
         if self.owngrav:  # ngravcomp is fixed at compile time: change the spec, not the model
             for body in spec.bodies:
                 body.gravcomp = 0.0
