@@ -47,6 +47,29 @@ def test_report_figure_names_task_preset_and_runs(tmp_path):
     assert (tmp_path / "fig3_table.md").read_text().startswith("fig3: task reach, preset quick")
 
 
+def test_fig7_pools_every_setting_of_a_family_and_every_lep_h_of_a_preset():
+    """The paper's Fig. 7 uses "all the parametrizations we tested": every sigma of a family and every
+    LEP h (separate groups) under one label per preset, their lanes concatenated; the other figures
+    keep the best sigma and the best h."""
+    steps = np.arange(1, 6) * 6400
+    g = lambda vals, level: {"curve": _curves(2 * len(vals)) * level, "lane_value": np.repeat(np.arange(len(vals)), 2),  # noqa: E731
+                             "lane_instance": np.tile(np.arange(2), len(vals)), "values": np.asarray(vals),
+                             "eval_steps": steps, "threshold": np.float32(0.73)}
+    groups = {"ddpg_gaussian": g([0.1, 0.2], 1.0), "lep_h10": g([0.0], 0.5), "lep_h25": g([0.0], 1.0),
+              "lillicrap_lep_h25": g([0.0], 1.0), "lillicrap_ddpg_ou": g([0.2], 1.0)}
+    pooled = report.methods(groups, pooled=True)
+    assert list(pooled) == ["DDPG Gaussian (pooled)", "DDPG + LEP (pooled)", "DDPG + LEP (lillicrap, pooled)",
+                            "DDPG OU (lillicrap, pooled)"]
+    curves, strata = pooled["DDPG + LEP (pooled)"]
+    np.testing.assert_array_equal(curves, np.concatenate([groups["lep_h10"]["curve"], groups["lep_h25"]["curve"]]))
+    assert strata.tolist() == [0, 1, 0, 1] and len(pooled["DDPG Gaussian (pooled)"][0]) == 4
+    best = report.choices(groups)
+    assert best["DDPG + LEP h25"] == [("lep_h25", 0)] and "DDPG + LEP h10" not in best
+    rows = report.statistics(steps, pooled, 0.73)
+    assert rows["DDPG + LEP (pooled)"]["vs"] == "DDPG Gaussian (pooled)"
+    assert rows["DDPG + LEP (lillicrap, pooled)"]["vs"] == "DDPG OU (lillicrap, pooled)"
+
+
 def test_zero_action_return_is_cached_per_task_and_env_digest(tmp_path, monkeypatch):
     monkeypatch.setenv("LEPJAX_CACHE_DIR", str(tmp_path))
     calls = []

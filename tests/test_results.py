@@ -4,11 +4,15 @@ import math
 from lepjax.experiments import results
 
 
-def _row(solved, crossing, rmst, iqr=0.1, speedup=None, vs=None):
+def _ci(estimate, lo, hi):
+    return {"estimate": estimate, "lo": lo, "hi": hi}
+
+
+def _row(solved, crossing, rmst, iqr=0.1, speedup=None, vs=None, poi=(0.5, 0.3, 0.7)):
     r = {"fraction_solved": solved, "final_iqm": {"estimate": 0.8, "lo": 0.7, "hi": 0.9},
          "mean_curve_crossing": crossing, "rmst": rmst, "final_iqr": iqr}
     if speedup:
-        r.update(speedup_rmst=dict(zip(("estimate", "lo", "hi"), speedup)), vs=vs)
+        r.update(speedup_rmst=_ci(*speedup), vs=vs, prob_improvement_final=_ci(*poi))
     return r
 
 
@@ -26,12 +30,18 @@ def test_fig3_verdicts_from_the_speedup_ci_convergence_and_ppo():
 
 def test_speedup_and_parity_are_inconclusive_where_neither_lep_nor_its_ddpg_solved():
     """Both arms censored at the last step give an RMST ratio of exactly 1: no evidence of parity or of
-    a missing speed-up. PPO's claim is still judged."""
+    a missing speed-up; the final returns' comparison is named beside it. PPO's claim is still judged."""
     stats = {"DDPG Gaussian sigma=0.5": _row(0.0, math.inf, 1_024_000),
              "DDPG + LEP h100": _row(0.0, math.inf, 1_024_000, speedup=(1.0, 1.0, 1.0), vs="DDPG Gaussian sigma=0.5"),
              "PPO": _row(0.67, 819_200, 742_400)}
-    assert results._kuka_row("fig4", stats)[1] == f"speed-up > 2x: {results.NEITHER_SOLVED}; PPO fails: not reproduced"
-    assert results._kuka_row("fig5", stats)[1] == f"parity: {results.NEITHER_SOLVED}"
+    alike = f"{results.NEITHER_SOLVED}, final return alike: P(LEP > DDPG) 0.50 [0.30, 0.70]"
+    assert results._kuka_row("fig4", stats)[1] == f"speed-up > 2x: {alike}; PPO fails: not reproduced"
+    assert results._kuka_row("fig5", stats)[1] == f"parity: {alike}"
+    stats["DDPG + LEP h100"]["prob_improvement_final"] = _ci(0.14, 0.04, 0.24)
+    assert results._kuka_row("fig6", stats)[1].startswith(
+        f"speed-up > 1.5x: {results.NEITHER_SOLVED}, final return lower: P(LEP > DDPG) 0.14 [0.04, 0.24];")
+    stats["DDPG + LEP h100"]["prob_improvement_final"] = _ci(0.7, 0.55, 0.85)
+    assert "final return higher: P(LEP > DDPG) 0.70 [0.55, 0.85]" in results._kuka_row("fig5", stats)[1]
     stats["DDPG Gaussian sigma=0.5"]["fraction_solved"] = 0.5  # DDPG solved some: LEP's zero counts
     assert results._kuka_row("fig4", stats)[1].startswith("speed-up > 2x: not reproduced")
     assert results._kuka_row("fig5", stats)[1] == "parity: reproduced"
@@ -39,11 +49,15 @@ def test_speedup_and_parity_are_inconclusive_where_neither_lep_nor_its_ddpg_solv
 
 def test_fig7_pooled_methods_are_the_papers():
     stats = {"DDPG Gaussian (pooled)": _row(0.2, math.inf, 90_000),
-             "DDPG + LEP h25 (pooled)": _row(0.8, 30_000, 40_000, speedup=(2.0, 1.5, 2.6), vs="DDPG Gaussian (pooled)"),
+             "DDPG + LEP (pooled)": _row(0.8, 30_000, 40_000, speedup=(2.0, 1.5, 2.6), vs="DDPG Gaussian (pooled)"),
+             "DDPG OU (lillicrap, pooled)": _row(0.9, 30_000, 40_000),  # not a paper method: not in the row
              "PPO (pooled)": _row(0.0, math.inf, 102_400)}
     ours, verdict = results._kuka_row("fig7", stats)
-    assert ours.startswith("DDPG Gaussian (pooled): solved 20%") and "PPO (pooled)" in ours
-    assert verdict == "DDPG mean never reaches the threshold: reproduced"
+    assert ours.startswith("DDPG Gaussian (pooled): solved 20%") and "PPO (pooled)" in ours and "lillicrap" not in ours
+    assert verdict == ("LEP barely degrades (most pooled runs solve): reproduced; "
+                       "DDPG mean never reaches the threshold: reproduced")
+    stats["DDPG + LEP (pooled)"]["fraction_solved"] = 0.5
+    assert results._kuka_row("fig7", stats)[1].startswith("LEP barely degrades (most pooled runs solve): not reproduced")
     nobody = {k: _row(0.0, math.inf, 102_400) for k in stats}
     assert results._kuka_row("fig7", nobody)[1] == "inconclusive: no run of any method reached the threshold"
 

@@ -17,6 +17,7 @@ value and, as a reference, the normalised return of doing nothing (zero action,
 runs are drawn one by one instead of a quantile band.
 """
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -37,25 +38,34 @@ def _family(name: str) -> str:
     return label + (f" ({preset})" if preset else "")
 
 
+def _pooled_label(family: str) -> str:
+    """Fig. 7's label of a family pooled over its settings: "DDPG Gaussian (pooled)", "DDPG + LEP
+    (pooled)" (every h), "DDPG OU (lillicrap, pooled)"."""
+    family = re.sub(r" h\d+", "", family)
+    return family[:-1] + ", pooled)" if family.endswith(")") else family + " (pooled)"
+
+
 def choices(groups: dict, pooled: bool = False) -> dict:
-    """{label: (group, value index or None for pooled)}: per family its best value ("best": highest
-    mean normalised return over the whole curve), or all values pooled; of the LEP h groups the best."""
+    """{label: [(group, value index or None for all its values), ...]}: per family its best value
+    ("best": highest mean normalised return over the whole curve) and of the LEP h groups the best
+    (one pair each); or, ``pooled`` (Fig. 7: "all the parametrizations we tested"), every value of a
+    family and every LEP h group of a preset under one label."""
     out = {}
     for name, g in groups.items():
         family, curve, v = _family(name), g["curve"], g["lane_value"]
         if pooled:
-            out[family + " (pooled)"] = (name, None)
+            out.setdefault(_pooled_label(family), []).append((name, None))
             continue
         scores = [np.mean(curve[v == k]) for k in range(len(g["values"]))]
         best = int(np.argmax(scores))
         lep_or_ppo = name.endswith("ppo") or "lep_h" in name
-        out[family if lep_or_ppo else f"{family} sigma={g['values'][best]:g}"] = (name, best)
+        out[family if lep_or_ppo else f"{family} sigma={g['values'][best]:g}"] = [(name, best)]
     if not pooled:  # LEP h values are separate groups: keep the best h only (per preset)
         for preset in {"", " (lillicrap)"}:
             leps = {k: c for k, c in out.items() if k.startswith("DDPG + LEP") and k.endswith(preset)
                     and (preset or not k.endswith(")"))}
             if len(leps) > 1:
-                score = lambda k: np.mean(groups[out[k][0]]["curve"])  # noqa: E731
+                score = lambda k: np.mean(groups[out[k][0][0]]["curve"])  # noqa: E731
                 best = max(leps, key=score)
                 for k in leps:
                     if k != best:
@@ -63,14 +73,16 @@ def choices(groups: dict, pooled: bool = False) -> dict:
     return out
 
 
+def _lanes(groups: dict, picks: list, field: str) -> np.ndarray:
+    """``field`` of the lanes ``picks`` (``choices``) names, groups concatenated along lanes."""
+    return np.concatenate([groups[name][field][slice(None) if k is None else groups[name]["lane_value"] == k]
+                           for name, k in picks])
+
+
 def methods(groups: dict, pooled: bool = False) -> dict:
     """{label: (curves (R, G), strata (R,))} of ``choices``."""
-    out = {}
-    for label, (name, k) in choices(groups, pooled).items():
-        g = groups[name]
-        mask = np.ones(len(g["curve"]), bool) if k is None else g["lane_value"] == k
-        out[label] = (g["curve"][mask], g["lane_instance"][mask])
-    return out
+    return {label: (_lanes(groups, picks, "curve"), _lanes(groups, picks, "lane_instance"))
+            for label, picks in choices(groups, pooled).items()}
 
 
 def exploration(groups: dict, pooled: bool = False) -> dict:
@@ -79,14 +91,11 @@ def exploration(groups: dict, pooled: bool = False) -> dict:
     from lepjax.agents.ddpg import exploration_summary  # noqa: PLC0415
 
     out = {}
-    steps = None
-    for label, (name, k) in choices(groups, pooled).items():
-        g = groups[name]
-        if "explore" not in g:
+    for label, picks in choices(groups, pooled).items():
+        if any("explore" not in groups[name] for name, _ in picks):
             continue
-        mask = np.ones(len(g["curve"]), bool) if k is None else g["lane_value"] == k
-        e = g["explore"][mask]  # (R, P, 4, act)
-        steps = np.diff(np.concatenate([[0], np.asarray(g["eval_steps"], np.float64)]))
+        e = _lanes(groups, picks, "explore")  # (R, P, 4, act)
+        steps = np.diff(np.concatenate([[0], np.asarray(groups[picks[0][0]]["eval_steps"], np.float64)]))
         whole = exploration_summary(e.sum((0, 1)), steps.sum() * len(e))
         first = exploration_summary(e[:, 0].sum(0), steps[0] * len(e))
         last = exploration_summary(e[:, -1].sum(0), steps[-1] * len(e))

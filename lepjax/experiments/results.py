@@ -17,7 +17,10 @@ drift from the numbers:
     crosses the threshold; "tighter final distribution": LEP's final-return IQR < DDPG's;
   * a figure where no run of any method reached the threshold: inconclusive (every claim is relative);
     where only LEP and the DDPG it is compared with both never did, their speed-up and parity
-    claims are inconclusive (RMSTs censored at the last step compare nothing), the others judged;
+    claims are inconclusive (RMSTs censored at the last step compare nothing), with the final
+    returns' P(LEP > DDPG) CI beside them as the evidence there is; the others judged;
+  * "LEP barely degrades" (Fig. 7; the paper: "still produces a majority of satisfactory policies"):
+    reproduced if more than half of LEP's runs pooled over every h solved;
   * Fig. 1: state-only circular variance > STATE_ONLY_NEAR_UNIFORM and the history-conditioned one at
     k = 1 below half of it (analytic and learned).
 """
@@ -51,6 +54,12 @@ def _ci(d):
     return f"{d['estimate']:.2f} [{d['lo']:.2f}, {d['hi']:.2f}]"
 
 
+def _final_versus(poi) -> str:
+    """LEP's final return against DDPG's by the P(LEP > DDPG) CI: "lower: P(LEP > DDPG) 0.14 [0.04, 0.24]"."""
+    word = "higher" if poi["lo"] > 0.5 else "lower" if poi["hi"] < 0.5 else "alike"
+    return f"{word}: P(LEP > DDPG) {_ci(poi)}"
+
+
 def _speed_verdict(sp, factor):
     if sp is None:
         return "no LEP / DDPG pair"
@@ -82,7 +91,9 @@ def _kuka_row(fig, stats):
     if all(r["fraction_solved"] == 0 for r in paper.values()):
         return "; ".join(parts), "inconclusive: no run of any method reached the threshold"
     versus = stats.get(stats[lep].get("vs"), {}) if sp else {}
-    censored = NEITHER_SOLVED if sp and stats[lep]["fraction_solved"] == 0 == versus.get("fraction_solved") else None
+    censored = None
+    if sp and stats[lep]["fraction_solved"] == 0 == versus.get("fraction_solved"):
+        censored = f"{NEITHER_SOLVED}, final return {_final_versus(stats[lep]['prob_improvement_final'])}"
     if fig in ("fig3", "fig4", "fig6"):
         factor = SPEEDUP_FACTOR[fig]
         verdicts.append(f"speed-up > {factor:g}x: {censored or _speed_verdict(sp, factor)}")
@@ -100,6 +111,9 @@ def _kuka_row(fig, stats):
     if fig == "fig6" and lep and ddpg:
         tight = stats[lep]["final_iqr"] < min(stats[k]["final_iqr"] for k in ddpg)
         verdicts.append(f"tighter final distribution: {'reproduced' if tight else 'not reproduced'}")
+    if fig == "fig7" and lep:
+        most = stats[lep]["fraction_solved"] > 0.5
+        verdicts.append(f"LEP barely degrades (most pooled runs solve): {'reproduced' if most else 'not reproduced'}")
     if fig == "fig7" and ddpg:
         never = all(not np.isfinite(stats[k]["mean_curve_crossing"]) for k in ddpg)
         verdicts.append(f"DDPG mean never reaches the threshold: {'reproduced' if never else 'not reproduced'}")
