@@ -182,7 +182,7 @@ def _fit_lep(args):
     from lepjax.io import check_writable
 
     check_writable(args.out)
-    cfg = configs.with_overrides(configs.preset(args.preset), args.set)
+    cfg = campaign.frozen(args.out, configs.with_overrides(configs.preset(args.preset), args.set))
     units = campaign.plan(cfg)
     want = {u.name for u in units if u.kind == "lep" and u.program == args.until}
     need = set()

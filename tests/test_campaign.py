@@ -1,10 +1,9 @@
-"""The campaign (issue 14): plans of every preset, units that run start to finish and leave nothing
-behind when cut, resumption across calls with the numbers of one uninterrupted run, two workers
-sharing one results folder, and claims that expire.
+"""The campaign (issue 14) end to end: units that run start to finish and leave nothing behind when cut, resumption across calls with the numbers of one uninterrupted run, two workers
+sharing one results folder, and claims that expire (plans, configs and the cost model:
+test_campaign_plan.py).
 
 The end-to-end runs use the ``tiny`` preset on fig 3 alone (one task: four small units), which
 compile in a few minutes on a 2-core CPU and then come from the persistent compilation cache."""
-import dataclasses
 import json
 import os
 import signal
@@ -16,96 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lepjax.experiments import campaign, collect, configs, costs, pilots
-from lepjax.experiments import lanes as LN
+from lepjax.experiments import campaign, collect, configs, pilots
 from lepjax.runtime import claims, records
 
 REPO = Path(__file__).resolve().parents[1]
 TINY3 = configs.preset("tiny", figures=("fig3",))
-
-
-def test_paper_plan_units_and_lanes():
-    cfg = configs.preset("paper")
-    units = campaign.plan(cfg)
-    names = [u.name for u in units]
-    assert names[:5] == ["ppo", "lep1", "lep1_ddpg", "lep2", "lep2_ddpg"]  # the pipeline's chain first
-    assert {"noise.0", "noise.1"} <= set(names)
-    lanes = [ln for u in units for ln in u.lanes]
-    fig = [ln for ln in lanes if not ln.is_pipeline]
-    assert len(fig) == len(set(fig)) == (6 + 6 + 18 + 50) * (5 + 5 + 4 + 1)  # one run per instance and setting
-    assert sum(ln.is_pipeline for ln in lanes) == 300  # 100 PPO reach + 100 force + 100 circle policies
-    by = {u.name: u for u in units}
-    assert by["lep1"].deps == ("ppo",) and by["lep1_ddpg"].deps == ("lep1",) and by["lep2"].deps == ("lep1_ddpg",)
-    assert all(u.est_s <= configs.UNIT_MINUTES * 60 for u in units)
-    for u in units:  # memory: every DDPG unit's replay fits the unit budget
-        if u.kind == "train" and u.program != "ppo":
-            assert len(u.lanes) * costs.bytes_per_lane(cfg, cfg.total_steps) <= cfg.unit_memory_gib * 2**30
-
-
-def test_paper3_plan_contains_paper_units_unchanged():
-    paper = {u.name: u.digest for u in campaign.plan(configs.preset("paper"))}
-    p3 = campaign.plan(configs.preset("paper3"))
-    assert {u.name: u.digest for u in p3 if u.name in paper} == paper
-    lanes = [ln for u in p3 for ln in u.lanes if not ln.is_pipeline]
-    assert len(lanes) == len(set(lanes))
-    assert {ln.seed for ln in lanes} == {0, 1, 2}
-    assert {ln.method for ln in lanes} == {"gaussian", "ou", "pink", "gsde", "param_noise", "lep", "ppo"}
-    assert {ln.agent for ln in lanes} == {"baselines", "lillicrap"}
-    # every figure lane of paper3 is in exactly one unit
-    assert len(lanes) == len(LN.figure_lanes(configs.preset("paper3")))
-
-
-def test_lane_keys_and_instances_do_not_depend_on_config_sizes():
-    small, big = configs.preset("paper", instances=(2, 2, 2, 2)), configs.preset("paper3")
-    ln = [LN.Lane("fig4", "force", "ou", 0.2, 1, 0), LN.Lane("pipe", "reach", "ppo", 0.0, 1, 0)]
-    import jax
-
-    ka, kb = (jax.random.key_data(LN.lane_keys(c, ln)) for c in (small, big))
-    np.testing.assert_array_equal(np.asarray(ka), np.asarray(kb))
-    ia, ib = LN.instance_params(small, ln), LN.instance_params(big, ln)
-    np.testing.assert_array_equal(np.asarray(ia.goal), np.asarray(ib.goal))
-    other = LN.lane_keys(small, [LN.Lane("fig4", "force", "ppo", 0.0, 1, 0), LN.Lane("fig4", "force", "ou", 0.2, 2, 0)])
-    kd = np.asarray(jax.random.key_data(other))
-    np.testing.assert_array_equal(kd[0], np.asarray(ka)[0])  # same instance and seed: same key, any method
-    assert not np.array_equal(kd[1], kd[0])
-
-
-def test_config_validation_and_set_parsing():
-    with pytest.raises(ValueError, match="unknown preset"):
-        configs.preset("huge")
-    with pytest.raises(ValueError, match="multiple of a DDPG cycle"):
-        configs.preset("paper", eval_every=1000)
-    with pytest.raises(ValueError, match="instances must be a sequence of >= 4"):
-        configs.preset("paper", instances=(1, 2))
-    cfg = configs.with_overrides(configs.preset("tiny"), ["seeds=2", "gaussian=0.1,0.3", "ppo=false", "figures=fig3,fig6"])
-    assert (cfg.seeds, cfg.gaussian, cfg.ppo, cfg.figures) == (2, (0.1, 0.3), False, ("fig3", "fig6"))
-    with pytest.raises(ValueError, match="unknown field 'sedes'"):
-        configs.with_overrides(cfg, ["sedes=2"])
-    with pytest.raises(ValueError, match="seeds=two"):
-        configs.with_overrides(cfg, ["seeds=two"])
-
-
-def test_lep_fallback_is_per_stage_and_leaves_the_other_stages_digests():
-    """``fallback_unsolved`` names the LEP stages that may train on the best unsolved policies; turning
-    it on for lep2 keeps the digests of lep1 and of the units before it (done units stay valid)."""
-    from lepjax.experiments import units as U
-
-    paper = configs.preset("paper")
-    late = configs.with_overrides(paper, ["fallback_unsolved=lep2"])
-    assert (paper.fallback_unsolved, late.fallback_unsolved) == ((), ("lep2",))
-    assert configs.preset("tiny").fallback_unsolved == ("lep1", "lep2")
-    assert campaign._from_dict({**paper.to_dict(), "fallback_unsolved": True}).fallback_unsolved == ("lep1", "lep2")
-    before, after = ({u.name: u.digest for u in campaign.plan(c)} for c in (paper, late))
-    changed = {n for n in before if before[n] != after[n]}
-    assert changed == {"lep2", "lep2_ddpg"}
-    with pytest.raises(ValueError, match="unknown fallback_unsolved stage 'lep3'"):
-        configs.with_overrides(paper, ["fallback_unsolved=lep3"])
-    final = np.array([0.5, 0.7, 0.6, 0.1])  # none at the threshold 0.9
-    small = dataclasses.replace(late, min_policies=2, pipe_instances=4)
-    use, rec = U._select(final, 0.9, small, "lep2", "lep2 (circle)")
-    assert use.tolist() == [1, 2] and rec["fallback_used"] and rec["n_solved"] == 0
-    with pytest.raises(ValueError, match=r"lep1 \(reach\): only 0 of 4 .*--set fallback_unsolved=lep1,lep2"):
-        U._select(final, 0.9, small, "lep1", "lep1 (reach)")
 
 
 def test_a_failed_unit_stops_the_run_unless_keep_going(tmp_path, monkeypatch):
@@ -470,29 +384,6 @@ def test_a_lane_trains_the_same_in_a_merged_program_as_alone(one_call, tmp_path,
     assert "it holds ['fig3 gaussian 0.2', 'fig3 ou 0.2']" in err[1]
 
 
-def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
-    """Every committed paper unit (experiments/results/paper) made with the config that folder records,
-    and each one trained on a GPU within 15 % of the plan's estimate, so the budget a device call gives
-    a worker starts only units that fit (a unit trained elsewhere, e.g. lep2 on a CPU, is not timed)."""
-    results_dir = REPO / "experiments" / "results" / "paper"
-    cfg = next(c for c in campaign.recorded_configs(results_dir, "paper") if c.figures == configs.FIGS)
-    root = results_dir / "units"
-    by_name = {u.name: u for u in campaign.plan(cfg)}
-    done = [d.name for d in sorted(root.iterdir()) if (d / "record.json").exists()]
-    on_gpu = [n for n in done if "H100" in records.read_record(root, n)["device"]
-              or "H200" in records.read_record(root, n)["device"]]
-    assert {"ppo", "lep1", "lep1_ddpg", "noise.0"} <= set(on_gpu)  # committed from the GPU runs
-    for name in done:
-        rec = records.read_record(root, name)
-        assert rec["digest"] == by_name[name].digest, f"{name}: made with another config"
-        if name not in on_gpu:
-            continue
-        est = by_name[name].est_s
-        if rec["kind"] == "lep":  # its LEPs in one program, or (recorded before) one program per h
-            est = costs.lep_estimate_s(cfg, together=rec["counts"].get("lep_fit") == "together")
-        assert abs(est - rec["wall_s"]) <= 0.15 * rec["wall_s"], (name, est, rec["wall_s"])
-
-
 def test_only_runs_its_units_in_the_order_given(tmp_path, monkeypatch):
     """``--only B A`` tries B first (a device call starts with the units whose programs its cache holds);
     a name that is no unit is refused with one line before anything runs."""
@@ -579,8 +470,8 @@ def test_compare_sensitivity_sets_each_pilot_lane_beside_the_same_lane_of_the_ba
     folder, base = REPO / "experiments/results/sensitivity/ddpg_train_steps_800", REPO / "experiments/results/paper"
     text = compare_sensitivity.compare(folder, base)
     assert "Changed: `ddpg_train_steps` 200 -> 800." in text
-    cfg = campaign.recorded_configs(folder, "paper")[0]
-    base_cfg = campaign.recorded_configs(base, "paper")[0]
+    cfg = campaign.resolve_config(folder, "paper")
+    base_cfg = campaign.resolve_config(base, "paper")
     base_units = collect.finished_train_units(base, base_cfg)
     lanes = [(u, c, j) for u, c in pilots.finished(folder, cfg) for j in range(len(u.lanes))]
     assert lanes

@@ -2,8 +2,8 @@
 # One device call for a window too short for a campaign unit (under about 700 s of device time): the
 # measurements that decide how to cut the `paper` plan (docs/campaign.md), in one call of <= 580 s.
 #   1. the shipped env's control step at large batch (probe_physics.py, force:contact, alone on the GPU):
-#      the cost model's large-batch rate (GPU_COST["env_rate"]) is the old physics' on an H100, and it
-#      sets how many lanes a unit holds (two 400-lane noise units or one of 800);
+#      the cost model's affine env step (GPU_COST["env_floor_s"], ["env_s_per_ctrl"]) sets how many lanes
+#      a new campaign's units hold (a folder keeps the split it recorded: campaign.frozen);
 #   2. compile_flags.sh on UNIT: cold compile with and without GEMM autotuning, then its train chunks
 #      without autotuning, with and without while loops in CUDA graphs, and two chunks side by side;
 #   3. beside 2, the GPU's kernels per env step and per gradient step (profile_iteration.py

@@ -2,9 +2,9 @@
 # The measurements a campaign window runs beside its worker (campaign.sh start's PROBE), while the
 # worker is still compiling its first unit and the GPU is idle or nearly so; everything goes to stdout,
 # which campaign.sh brings back as $OUT/probe.log with every call:
-#   1. the shipped env's control step at large batch (probe_physics.py, force:contact; BATCHES): the
-#      cost model's large-batch rate (GPU_COST["env_rate"], from the old physics on an H100) sets how
-#      many lanes a unit may hold, and so how many noise units `paper` and `paper3` need;
+#   1. the shipped env's control step at large batch (probe_physics.py, force:contact; BATCHES), beside
+#      the worker: the cost model's affine env step (GPU_COST["env_floor_s"], ["env_s_per_ctrl"], fitted
+#      alone on an H200) sets how many lanes a new campaign's unit may hold;
 #   2. the GPU's kernels per env step and per gradient step of a noise and an LEP unit's train chunk
 #      (profile_iteration.py --compile-only; compiling only, on the host);
 #   3. an LEP unit's four LEPs (paper sizes) trained one program per h against all in one program

@@ -90,6 +90,7 @@ def reproduce(fig: str, preset: str = "quick", out="runs", *, pairs=(), budget_s
                 return
 
     threading.Thread(target=references, name="lepjax-zero-action", daemon=True).start()
+    cfg = campaign.frozen(out, cfg)  # the folder's split into units, if it records one
     result = campaign.run(out, cfg, budget_s=budget_s, verbose=verbose, progress=progress)
     stats = collect.plot(out, cfg)
     result.update(start_utc=start, wall_s=time.perf_counter() - t0)

@@ -21,7 +21,8 @@ methods beyond the paper go to units of their own (``more_noise``, ``param_noise
 ``more_lep``, ``lillicrap_noise``, ``lillicrap_lep``), so ``paper3``'s plan contains ``paper``'s units
 unchanged and a results folder holds both. A pool of lanes bigger than a unit may be (memory:
 ``unit_memory_gib``; time: ``configs.UNIT_MINUTES`` by ``costs.estimate_s``; or ``unit_lanes``) is cut into
-equal units ``name.0``, ``name.1``, ...
+equal units ``name.0``, ``name.1``, ... The first run in a results folder records that split
+(``unit_parts``, ``frozen``), so later refits of the cost model never re-cut a folder's units.
 
 The results folder: ``units/<name>/`` (one per finished unit: ``record.json`` with its digest, inputs,
 timings, device and commit, plus its small outputs), ``claims/`` (the units being run, one worker
@@ -51,14 +52,27 @@ AHEAD = 2
 """Train units set up and compiled in the background while one runs (ours: two keep XLA busy on a
 2-core CPU through a short LEP unit, and cost a GPU host nothing)."""
 
-def _pack(config, name, program, lanes, deps) -> list:
-    """``lanes`` as units of at most ``costs.max_lanes`` each, equal in size, grouped by steps and preset."""
+def _pack(config, name, program, lanes, deps, parts: dict) -> list:
+    """``lanes`` as units of equal size, grouped by steps and preset into pools: each pool cut into as
+    many units as ``config.unit_parts`` records for it, else into units of at most ``costs.max_lanes``.
+    ``parts`` gets each pool's count ("name:steps:agent" -> k)."""
     groups = {}
     for ln in lanes:
         groups.setdefault((LN.steps_of(config, ln), ln.agent), []).append(ln)
+    recorded = dict(p.rsplit("=", 1) for p in config.unit_parts)
     out = []
-    for (steps, _), pool in groups.items():
-        k = -(-len(pool) // costs.max_lanes(config, program, steps))
+    for (steps, agent), pool in groups.items():
+        key = f"{name}:{steps}:{agent}"
+        if key in recorded:
+            k = min(int(recorded[key]), len(pool))
+            most = costs.memory_lanes(config, program, steps)
+            if -(-len(pool) // k) > most:
+                raise ValueError(f"config: unit_parts {key}={recorded[key]} gives units of {-(-len(pool) // k)} lanes, "
+                                 f"over the {most} that unit_memory_gib / unit_lanes allow; --set unit_parts= to re-split "
+                                 "(a new results folder)")
+        else:
+            k = -(-len(pool) // costs.max_lanes(config, program, steps))
+        parts[key] = k
         size = -(-len(pool) // k)
         for j in range(k):
             part = tuple(pool[j * size:(j + 1) * size])
@@ -74,8 +88,10 @@ def _prefix(config: K.CampaignConfig) -> str:
     return "" if config.figures == K.FIGS else "-".join(config.figures) + "-"
 
 
-def plan(config: K.CampaignConfig) -> list:
-    """The units of ``config``, in an order that runs each after its inputs, with digests set."""
+def plan(config: K.CampaignConfig, parts: dict = None) -> list:
+    """The units of ``config``, in an order that runs each after its inputs, with digests set.
+    ``parts`` (a dict, if given) gets how many units each pool of lanes was cut into (``_pack``)."""
+    parts = {} if parts is None else parts
     base = lambda ln: ln.seed == 0 and ln.agent == "baselines" and ln.method in LN.PAPER_METHODS  # noqa: E731
     fig = LN.figure_lanes(config)
     pipe = LN.pipeline_lanes(config)
@@ -83,29 +99,29 @@ def plan(config: K.CampaignConfig) -> list:
     pick = lambda pred: [ln for ln in fig if pred(ln)]  # noqa: E731
     is_noise = lambda ln: ln.method in LN.FAMILIES and ln.method != "param_noise"  # noqa: E731
     units = []
-    units += _pack(config, p + "noise", "noise", pick(lambda ln: base(ln) and is_noise(ln)), ())
+    units += _pack(config, p + "noise", "noise", pick(lambda ln: base(ln) and is_noise(ln)), (), parts)
     units += _pack(config, p + "ppo", "ppo", pick(lambda ln: base(ln) and ln.method == "ppo")
-                   + [ln for ln in pipe if ln.method == "ppo"], ())
+                   + [ln for ln in pipe if ln.method == "ppo"], (), parts)
     ppo_units = [u.name for u in units if u.program == "ppo" and any(ln.is_pipeline for ln in u.lanes)]
     if LN.needs_lep1(config):
         units.append(U.Unit(p + "lep1", "lep", "lep1", (), tuple(ppo_units), costs.estimate_s(config, "lep", "lep1", 0, 0)))
     lep1_lanes = [ln for ln in pipe if ln.method == "lep"] + pick(lambda ln: base(ln) and ln.lep == "lep1")
-    units += _pack(config, p + "lep1_ddpg", "lep", lep1_lanes, (p + "lep1",))
+    units += _pack(config, p + "lep1_ddpg", "lep", lep1_lanes, (p + "lep1",), parts)
     lep1_ddpg = [u.name for u in units if u.program == "lep" and any(ln.is_pipeline for ln in u.lanes)]
     if LN.needs_lep2(config):
         units.append(U.Unit(p + "lep2", "lep", "lep2", (), tuple(lep1_ddpg), costs.estimate_s(config, "lep", "lep2", 0, 0)))
-    units += _pack(config, p + "lep2_ddpg", "lep", pick(lambda ln: base(ln) and ln.lep == "lep2"), (p + "lep2",))
+    units += _pack(config, p + "lep2_ddpg", "lep", pick(lambda ln: base(ln) and ln.lep == "lep2"), (p + "lep2",), parts)
     # beyond the base lanes: other seeds, the methods beyond the paper, the Lillicrap preset
     extra = lambda ln: not base(ln)  # noqa: E731
-    units += _pack(config, p + "more_noise", "noise", pick(lambda ln: extra(ln) and is_noise(ln) and ln.agent == "baselines"), ())
-    units += _pack(config, p + "param_noise", "param_noise", pick(lambda ln: ln.method == "param_noise"), ())
-    units += _pack(config, p + "more_ppo", "ppo", pick(lambda ln: extra(ln) and ln.method == "ppo"), ())
+    units += _pack(config, p + "more_noise", "noise", pick(lambda ln: extra(ln) and is_noise(ln) and ln.agent == "baselines"), (), parts)
+    units += _pack(config, p + "param_noise", "param_noise", pick(lambda ln: ln.method == "param_noise"), (), parts)
+    units += _pack(config, p + "more_ppo", "ppo", pick(lambda ln: extra(ln) and ln.method == "ppo"), (), parts)
     lep_deps = tuple(u.name for u in units if u.kind == "lep")
     units += _pack(config, p + "more_lep", "lep", pick(lambda ln: extra(ln) and ln.method == "lep" and ln.agent == "baselines"),
-                   lep_deps)
-    units += _pack(config, p + "lillicrap_noise", "noise", pick(lambda ln: ln.agent == "lillicrap" and is_noise(ln)), ())
+                   lep_deps, parts)
+    units += _pack(config, p + "lillicrap_noise", "noise", pick(lambda ln: ln.agent == "lillicrap" and is_noise(ln)), (), parts)
     units += _pack(config, p + "lillicrap_lep", "lep", pick(lambda ln: ln.agent == "lillicrap" and ln.method == "lep"),
-                   lep_deps)
+                   lep_deps, parts)
     units = [u for u in units if u.kind == "lep" or u.lanes]
     chain = lambda u: u.kind == "lep" or u.deps or u.program == "ppo" or any(ln.is_pipeline for ln in u.lanes)  # noqa: E731
     units = [u for u in units if chain(u)] + [u for u in units if not chain(u)]  # the critical path first
@@ -158,13 +174,33 @@ def _from_dict(d: dict) -> K.CampaignConfig:
     return K.CampaignConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in fields})
 
 
+def frozen(results, config: K.CampaignConfig) -> K.CampaignConfig:
+    """``config`` with its split into units fixed (``unit_parts``): as given; else each pool as
+    ``results/campaign.json`` records it, for this config's key first, then for the folder's other
+    configs (``paper3`` shares ``paper``'s units); else as the cost model cuts it now. A results folder
+    keeps its units through refits of ``costs.GPU_COST``."""
+    if config.unit_parts:
+        return config
+    path = Path(results) / "campaign.json"
+    seen = records.read_json(path, "campaign record")["configs"] if path.exists() else {}
+    key = config_key(config)
+    known = {}
+    for k in sorted(seen, key=lambda k: k == key):  # this config's own record last: it wins
+        for part in seen[k].get("unit_parts") or ():
+            known[part.rsplit("=", 1)[0]] = part
+    parts = {}
+    plan(dataclasses.replace(config, unit_parts=tuple(known.values())), parts)
+    return dataclasses.replace(config, unit_parts=tuple(f"{k}={v}" for k, v in parts.items()))
+
+
 def recorded_configs(results, preset: str = None) -> list:
-    """The configs ``results/campaign.json`` records (of ``preset`` only, if given)."""
+    """The configs ``results/campaign.json`` records (of ``preset`` only, if given), their split into
+    units fixed (``frozen``)."""
     path = Path(results) / "campaign.json"
     if not path.exists():
         raise ValueError(f"campaign: {results} holds no campaign (no campaign.json); run one there first")
     seen = records.read_json(path, "campaign record")["configs"]
-    out = [_from_dict(d) for d in seen.values()]
+    out = [frozen(results, _from_dict(d)) for d in seen.values()]
     return [c for c in out if preset is None or c.preset == preset]
 
 
@@ -264,6 +300,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     t_start = time.time()
     parallel = default_parallel_units() if parallel is None else V.positive_int("campaign.run", "parallel", parallel)
     worker = worker or claims.worker_id()
+    config = frozen(results, config)
     units = plan(config)
     by_name = {u.name: u for u in units}
     unknown = [n for n in (only or []) if n not in by_name]
@@ -463,8 +500,8 @@ def resolve_config(results, preset: str = None, pairs=()) -> K.CampaignConfig:
         config = _from_dict(next(iter(seen.values())))
     else:
         config = _from_dict(seen[preset]) if preset in seen else K.preset(preset)
-    return K.with_overrides(config, pairs)
+    return frozen(results, K.with_overrides(config, pairs))
 
 
 
-__all__ = ["resolve_config", "recorded_configs", "config_key", "folders", "plan", "status", "status_table", "run", "check_folder", "default_parallel_units"]
+__all__ = ["resolve_config", "frozen", "recorded_configs", "config_key", "folders", "plan", "status", "status_table", "run", "check_folder", "default_parallel_units"]

@@ -124,6 +124,11 @@ class CampaignConfig:
     # units
     unit_memory_gib: float = UNIT_MEMORY_GIB
     unit_lanes: int = 0  # most lanes per train unit (0: the memory and time budgets decide)
+    unit_parts: tuple = dataclasses.field(default=(), metadata={"items": str})
+    """How many equal units each pool of lanes is cut into, as "pool=k" (pool: "noise:1024000:baselines",
+    the unit name, steps and agent preset); a pool not named is cut by the memory and time budgets.
+    A campaign records it the first time it runs (``campaign.frozen``), so a refit of the cost model
+    (``costs.GPU_COST``) never re-splits the units of a results folder."""
     chunk_evals: int = 1  # curve points per jitted chunk (progress granularity)
     cpu_fast_compile: bool = False  # XLA:CPU optimisation level 0 (test-size runs compile 2x faster)
 
@@ -157,6 +162,12 @@ class CampaignConfig:
             raise ValueError(f"{WHO}: lep_h must be distinct positive ints, got {list(hs)}")
         object.__setattr__(self, "lep_h", hs)
         V.one_of(WHO, "replay_dtype", self.replay_dtype, ("float32", "float16"))
+        for part in self.unit_parts:
+            pool, sep, k = str(part).rpartition("=")
+            if not sep or not pool or not k.isdigit() or int(k) < 1:
+                raise ValueError(f"{WHO}: unit_parts item {part!r}: expected POOL=K with K >= 1, "
+                                 "e.g. noise:1024000:baselines=2")
+        object.__setattr__(self, "unit_parts", tuple(str(p) for p in self.unit_parts))
         fb = self.fallback_unsolved
         fb = LEP_STAGES if fb is True else () if fb is False else tuple(fb)
         for stage in fb:

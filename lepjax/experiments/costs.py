@@ -10,16 +10,23 @@ from lepjax import replay
 from lepjax.experiments import configs as K
 
 GPU_COST = {
-    "env_floor_s": 1.7e-3,  # one control step of a small batch (H200 probe, shipped physics, B = 32)
-    "env_rate": 3.6e6,  # control steps/s of a large batch (H100, force:contact, B = 16 384)
-    "grad_s": 1.83e-3,  # one DDPG gradient step (H200, paper noise.0: 18.25 s per chunk of 3 200 env + 6 400 grad steps, 400 lanes)
-    "ppo_grad_s": 1.0e-3,  # one PPO minibatch step (fits H200 paper ppo: 284 s trained against 286 s modelled)
+    # one control step of B envs costs env_floor_s + B * env_s_per_ctrl (least squares, relative
+    # error, over B = 100 / 400 / 1 600 / 6 400 / 25 600: H200 alone, force:contact, shipped physics:
+    # 2.03 / 2.09 / 2.38 / 3.64 / 7.72 ms; experiments/results/gpu/env_alone_h200_2026-12-21)
+    "env_floor_s": 2.02e-3,
+    "env_s_per_ctrl": 2.29e-7,
+    # one DDPG gradient step of L lanes costs grad_s + L * grad_s_per_lane (least squares over the train
+    # seconds of paper lep1_ddpg, noise.0 (H100) and lep2_ddpg, noise.1 (H200), 200-400 lanes, after
+    # their env steps by the line above: 418 / 438 / 334 / 425 s trained, 414 / 433 / 335 / 433 modelled)
+    "grad_s": 2.80e-4,
+    "grad_s_per_lane": 2.81e-6,
+    "ppo_grad_s": 5.5e-4,  # one PPO minibatch step (H200 paper ppo, 180 lanes: 284 s trained, its env steps 196 s)
     "lstm_factor": 1.15,  # DDPG + LEP against DDPG per env step (CPU: 12-13 %, bench_train)
     "lep_data_s": 55.0,  # selecting and rolling out a source unit's policies (H200 paper lep1: 54 s)
     "lep_compile_s": 25.0,  # the LEP program (H200 paper lep1, one LEP per program: 38 / 30 / 46 / 84 s for h = 10 / 25 / 50 / 100)
     "lep_step_s_per_h": 2.9e-5,  # LEP training: seconds per gradient step and window step of the longest h
     # (the same fit; the LEPs of all h train as lanes of one program, latency-bound: the longest h's time)
-    "compile_s": 90.0,  # a DDPG unit's programs (H200: 85 s from the persistent cache; cold 6 min, compiled ahead)
+    "compile_s": 60.0,  # a DDPG unit's programs, cold, --xla_gpu_autotune_level=0 (paper units: 57 / 55 s H100, 45 s H200)
     "ppo_compile_s": 36.0,  # a PPO unit's programs (H200 paper ppo: 36 s)
 }
 
@@ -41,30 +48,37 @@ def lep_estimate_s(config: K.CampaignConfig, together: bool = True) -> float:
     return g["lep_data_s"] + sum(g["lep_compile_s"] + config.lep_steps * h * g["lep_step_s_per_h"] for h in fits)
 
 
-def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, steps: int) -> float:
-    """Estimated seconds of a unit on one H100, compilation included (``GPU_COST``)."""
+def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, steps: int,
+               compile_included: bool = True) -> float:
+    """Estimated seconds of a unit on one H100, compilation included unless not ``compile_included``
+    (a unit whose programs were compiled ahead, while another one trained) (``GPU_COST``)."""
     g = GPU_COST
     if kind == "lep":
         return lep_estimate_s(config)
     E = config.ppo_num_envs if program == "ppo" else config.ddpg_num_envs
-    t_env = lambda b: max(g["env_floor_s"], b / g["env_rate"])  # noqa: E731
+    t_env = lambda b: g["env_floor_s"] + b * g["env_s_per_ctrl"]  # noqa: E731
     n_env = steps / E
     evals = (steps / config.eval_every) * 500 * t_env(n_lanes * config.eval_episodes)
     if program == "ppo":
         updates = steps / (config.ppo_n_steps * E)
         grad = updates * config.ppo_epochs * config.ppo_minibatches * g["ppo_grad_s"]
-        return g["ppo_compile_s"] + n_env * t_env(n_lanes * E) + grad + evals
-    grad = steps / (100 * E) * config.ddpg_train_steps * g["grad_s"]
+        return g["ppo_compile_s"] * compile_included + n_env * t_env(n_lanes * E) + grad + evals
+    grad = steps / (100 * E) * config.ddpg_train_steps * (g["grad_s"] + n_lanes * g["grad_s_per_lane"])
     env = n_env * t_env(n_lanes * E) * (g["lstm_factor"] if program == "lep" else 1.0)
-    return g["compile_s"] + env + grad + evals
+    return g["compile_s"] * compile_included + env + grad + evals
 
 
-def max_lanes(config: K.CampaignConfig, program: str, steps: int) -> int:
-    """Most lanes one train unit may hold: memory (DDPG), the time budget, and ``unit_lanes``."""
+def memory_lanes(config: K.CampaignConfig, program: str, steps: int) -> int:
+    """Most lanes one train unit may hold by memory (DDPG: ``unit_memory_gib``) and ``unit_lanes``."""
     cap = config.unit_lanes or 1 << 30
     if program != "ppo":
         cap = min(cap, int(config.unit_memory_gib * 2**30 // bytes_per_lane(config, steps)))
-    lo, hi = 1, max(cap, 1)
+    return max(cap, 1)
+
+
+def max_lanes(config: K.CampaignConfig, program: str, steps: int) -> int:
+    """Most lanes one train unit may hold: ``memory_lanes`` and the time budget (``UNIT_MINUTES``)."""
+    lo, hi = 1, memory_lanes(config, program, steps)
     while lo < hi:  # the most lanes within UNIT_MINUTES (estimate_s grows with the lanes)
         mid = (lo + hi + 1) // 2
         if estimate_s(config, "train", program, mid, steps) <= K.UNIT_MINUTES * 60:
@@ -74,4 +88,4 @@ def max_lanes(config: K.CampaignConfig, program: str, steps: int) -> int:
     return max(lo, 1)
 
 
-__all__ = ["GPU_COST", "bytes_per_lane", "lep_estimate_s", "estimate_s", "max_lanes"]
+__all__ = ["GPU_COST", "bytes_per_lane", "lep_estimate_s", "estimate_s", "memory_lanes", "max_lanes"]

@@ -164,18 +164,6 @@ def _fig1_row(d):
 PAPER_CAMPAIGN = "experiments/results/paper"  # where the paper-scale units are committed (docs/campaign.md)
 
 
-def _recorded_config(results, preset: str):
-    """The all-figures ``preset`` config ``results/campaign.json`` records (its ``--set`` overrides
-    included), else the preset's own."""
-    from lepjax.experiments import campaign, configs
-
-    try:
-        recorded = [c for c in campaign.recorded_configs(results, preset) if c.figures == configs.FIGS]
-    except ValueError:  # no campaign.json
-        recorded = []
-    return recorded[0] if recorded else configs.preset(preset)
-
-
 def campaign_lines(results, preset: str = "paper") -> list:
     """Markdown lines on the ``preset`` campaign in ``results`` while its figures are not all drawn:
     each unit's state and device, and per (figure, task, method) of its finished train units the runs,
@@ -189,7 +177,7 @@ def campaign_lines(results, preset: str = "paper") -> list:
     units_root = Path(results) / "units"
     if not units_root.is_dir():
         return []
-    config = _recorded_config(results, preset)
+    config = campaign.resolve_config(results, preset)  # as recorded there, with its --set
     states = campaign.status(results, config)
     if not any(r["state"] == "done" for r in states):
         return []

@@ -363,9 +363,13 @@ def _select(final: np.ndarray, thr: float, config: K.CampaignConfig, stage: str,
                  "fallback_used": fallback, "used": use.tolist(), "final_normalised": final.tolist()}
 
 
-def rollouts(config: K.CampaignConfig, pol: dict, idx, key):
+ROLLOUT_KEYS = ("obs", "action", "alive", "reward")  # what an LEP's trajectories need of a rollout
+
+
+def rollouts(config: K.CampaignConfig, pol: dict, idx, key, keys=ROLLOUT_KEYS):
     """``rollout_episodes`` noise-free episodes of the policies ``idx`` of ``pol`` (one task): numpy
-    dict of (n * episodes, ...) arrays."""
+    dict of (n * episodes, ...) arrays of the rollout's ``keys`` (``envs.rollout``: also its info
+    entries, e.g. "ee_pos", "tilt", "force", "terminated")."""
     lanes = [pol["lanes"][j] for j in idx]
     env = envs.make(lanes[0].task)
     params = jax.tree.map(lambda x: x[np.asarray(idx)], pol["params"])
@@ -378,12 +382,12 @@ def rollouts(config: K.CampaignConfig, pol: dict, idx, key):
 
         def one(kk):
             r = envs.rollout(env, policy, kk, task_params)
-            return {"obs": r["obs"], "action": r["action"], "alive": r["alive"], "reward": r["reward"]}
+            return {k: r[k] for k in keys}
 
         return jax.vmap(one)(jax.random.split(k, episodes))
 
     out = jax.device_get(jax.jit(jax.vmap(lane))(params, inst, jax.random.split(key, len(lanes))))
-    return {k: np.asarray(v).reshape((-1,) + np.asarray(v).shape[2:]) for k, v in out.items()}
+    return jax.tree.map(lambda v: np.asarray(v).reshape((-1,) + np.asarray(v).shape[2:]), out)
 
 
 def _nll_by_source(lcfg, params, held: lep.TrajectoryDataset, key, n: int) -> dict:

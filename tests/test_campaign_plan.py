@@ -1,0 +1,170 @@
+"""The campaign's plans (issue 14): the units and lanes of every preset, configs and their ``--set``,
+the LEP fallback per stage, a results folder's split into units kept through refits of the cost
+model, and the cost model against the committed paper units measured on a GPU."""
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lepjax.experiments import campaign, configs, costs
+from lepjax.experiments import lanes as LN
+from lepjax.runtime import records
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_paper_plan_units_and_lanes():
+    cfg = configs.preset("paper")
+    units = campaign.plan(cfg)
+    names = [u.name for u in units]
+    assert names[:5] == ["ppo", "lep1", "lep1_ddpg", "lep2", "lep2_ddpg"]  # the pipeline's chain first
+    assert {"noise.0", "noise.1"} <= set(names)
+    lanes = [ln for u in units for ln in u.lanes]
+    fig = [ln for ln in lanes if not ln.is_pipeline]
+    assert len(fig) == len(set(fig)) == (6 + 6 + 18 + 50) * (5 + 5 + 4 + 1)  # one run per instance and setting
+    assert sum(ln.is_pipeline for ln in lanes) == 300  # 100 PPO reach + 100 force + 100 circle policies
+    by = {u.name: u for u in units}
+    assert by["lep1"].deps == ("ppo",) and by["lep1_ddpg"].deps == ("lep1",) and by["lep2"].deps == ("lep1_ddpg",)
+    assert all(u.est_s <= configs.UNIT_MINUTES * 60 for u in units)
+    for u in units:  # memory: every DDPG unit's replay fits the unit budget
+        if u.kind == "train" and u.program != "ppo":
+            assert len(u.lanes) * costs.bytes_per_lane(cfg, cfg.total_steps) <= cfg.unit_memory_gib * 2**30
+
+
+def test_paper3_plan_contains_paper_units_unchanged():
+    paper = {u.name: u.digest for u in campaign.plan(configs.preset("paper"))}
+    p3 = campaign.plan(configs.preset("paper3"))
+    assert {u.name: u.digest for u in p3 if u.name in paper} == paper
+    lanes = [ln for u in p3 for ln in u.lanes if not ln.is_pipeline]
+    assert len(lanes) == len(set(lanes))
+    assert {ln.seed for ln in lanes} == {0, 1, 2}
+    assert {ln.method for ln in lanes} == {"gaussian", "ou", "pink", "gsde", "param_noise", "lep", "ppo"}
+    assert {ln.agent for ln in lanes} == {"baselines", "lillicrap"}
+    # every figure lane of paper3 is in exactly one unit
+    assert len(lanes) == len(LN.figure_lanes(configs.preset("paper3")))
+
+
+def test_lane_keys_and_instances_do_not_depend_on_config_sizes():
+    small, big = configs.preset("paper", instances=(2, 2, 2, 2)), configs.preset("paper3")
+    ln = [LN.Lane("fig4", "force", "ou", 0.2, 1, 0), LN.Lane("pipe", "reach", "ppo", 0.0, 1, 0)]
+    import jax
+
+    ka, kb = (jax.random.key_data(LN.lane_keys(c, ln)) for c in (small, big))
+    np.testing.assert_array_equal(np.asarray(ka), np.asarray(kb))
+    ia, ib = LN.instance_params(small, ln), LN.instance_params(big, ln)
+    np.testing.assert_array_equal(np.asarray(ia.goal), np.asarray(ib.goal))
+    other = LN.lane_keys(small, [LN.Lane("fig4", "force", "ppo", 0.0, 1, 0), LN.Lane("fig4", "force", "ou", 0.2, 2, 0)])
+    kd = np.asarray(jax.random.key_data(other))
+    np.testing.assert_array_equal(kd[0], np.asarray(ka)[0])  # same instance and seed: same key, any method
+    assert not np.array_equal(kd[1], kd[0])
+
+
+def test_config_validation_and_set_parsing():
+    with pytest.raises(ValueError, match="unknown preset"):
+        configs.preset("huge")
+    with pytest.raises(ValueError, match="multiple of a DDPG cycle"):
+        configs.preset("paper", eval_every=1000)
+    with pytest.raises(ValueError, match="instances must be a sequence of >= 4"):
+        configs.preset("paper", instances=(1, 2))
+    cfg = configs.with_overrides(configs.preset("tiny"), ["seeds=2", "gaussian=0.1,0.3", "ppo=false", "figures=fig3,fig6"])
+    assert (cfg.seeds, cfg.gaussian, cfg.ppo, cfg.figures) == (2, (0.1, 0.3), False, ("fig3", "fig6"))
+    with pytest.raises(ValueError, match="unknown field 'sedes'"):
+        configs.with_overrides(cfg, ["sedes=2"])
+    with pytest.raises(ValueError, match="seeds=two"):
+        configs.with_overrides(cfg, ["seeds=two"])
+
+
+def test_lep_fallback_is_per_stage_and_leaves_the_other_stages_digests():
+    """``fallback_unsolved`` names the LEP stages that may train on the best unsolved policies; turning
+    it on for lep2 keeps the digests of lep1 and of the units before it (done units stay valid)."""
+    from lepjax.experiments import units as U
+
+    paper = configs.preset("paper")
+    late = configs.with_overrides(paper, ["fallback_unsolved=lep2"])
+    assert (paper.fallback_unsolved, late.fallback_unsolved) == ((), ("lep2",))
+    assert configs.preset("tiny").fallback_unsolved == ("lep1", "lep2")
+    assert campaign._from_dict({**paper.to_dict(), "fallback_unsolved": True}).fallback_unsolved == ("lep1", "lep2")
+    before, after = ({u.name: u.digest for u in campaign.plan(c)} for c in (paper, late))
+    changed = {n for n in before if before[n] != after[n]}
+    assert changed == {"lep2", "lep2_ddpg"}
+    with pytest.raises(ValueError, match="unknown fallback_unsolved stage 'lep3'"):
+        configs.with_overrides(paper, ["fallback_unsolved=lep3"])
+    final = np.array([0.5, 0.7, 0.6, 0.1])  # none at the threshold 0.9
+    small = dataclasses.replace(late, min_policies=2, pipe_instances=4)
+    use, rec = U._select(final, 0.9, small, "lep2", "lep2 (circle)")
+    assert use.tolist() == [1, 2] and rec["fallback_used"] and rec["n_solved"] == 0
+    with pytest.raises(ValueError, match=r"lep1 \(reach\): only 0 of 4 .*--set fallback_unsolved=lep1,lep2"):
+        U._select(final, 0.9, small, "lep1", "lep1 (reach)")
+
+
+def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
+    """Every committed paper unit (experiments/results/paper) made with the config that folder records,
+    and each one trained on a GPU within 15 % of the plan's estimate (train units: their train seconds
+    against the estimate without compilation, which a unit compiled ahead does not wait for, and their
+    compile seconds within the model's), so the budget a device call gives a worker starts only units
+    that fit (a unit trained elsewhere, e.g. lep2 on a CPU, is not timed)."""
+    results_dir = REPO / "experiments" / "results" / "paper"
+    cfg = campaign.resolve_config(results_dir, "paper")
+    root = results_dir / "units"
+    by_name = {u.name: u for u in campaign.plan(cfg)}
+    done = [d.name for d in sorted(root.iterdir()) if (d / "record.json").exists()]
+    on_gpu = [n for n in done if "H100" in records.read_record(root, n)["device"]
+              or "H200" in records.read_record(root, n)["device"]]
+    assert {"ppo", "lep1", "lep1_ddpg", "noise.0", "lep2_ddpg", "noise.1"} <= set(on_gpu)  # from the GPU runs
+    for name in done:
+        rec = records.read_record(root, name)
+        assert rec["digest"] == by_name[name].digest, f"{name}: made with another config"
+        if name not in on_gpu:
+            continue
+        u = by_name[name]
+        if rec["kind"] == "lep":  # its LEPs in one program, or (recorded before) one program per h
+            est = costs.lep_estimate_s(cfg, together=rec["counts"].get("lep_fit") == "together")
+            assert abs(est - rec["wall_s"]) <= 0.15 * rec["wall_s"], (name, est, rec["wall_s"])
+            continue
+        t = rec["counts"]["timings"]
+        est = costs.estimate_s(cfg, u.kind, u.program, len(u.lanes), cfg.total_steps, compile_included=False)
+        assert abs(est - t["train_s"]) <= 0.15 * t["train_s"], (name, est, t["train_s"])
+        model = costs.GPU_COST["ppo_compile_s" if u.program == "ppo" else "compile_s"]
+        assert t["compile_s"] <= 1.15 * model, (name, t["compile_s"], model)
+
+
+def _refit(monkeypatch, factor: float) -> None:
+    """The cost model with every DDPG and PPO rate ``factor`` times as slow (a refit)."""
+    g = dict(costs.GPU_COST)
+    for k in ("env_floor_s", "env_s_per_ctrl", "grad_s", "grad_s_per_lane", "ppo_grad_s"):
+        g[k] *= factor
+    monkeypatch.setattr(costs, "GPU_COST", g)
+
+
+def test_a_results_folder_keeps_its_units_through_a_refit_of_the_cost_model(tmp_path, monkeypatch):
+    """The split into units is recorded (``unit_parts``) the first time a campaign runs, and read back
+    after the cost model changed, so done units keep their names, lanes and digests; ``paper3`` in the
+    same folder takes ``paper``'s split for the pools they share. A fresh folder follows the model."""
+    paper = configs.preset("paper")
+    campaign._note_config(tmp_path, campaign.frozen(tmp_path, paper))
+    split = {u.name: (len(u.lanes), u.digest) for u in campaign.plan(campaign.resolve_config(tmp_path, "paper"))}
+    _refit(monkeypatch, 2.0)
+    fresh = campaign.plan(campaign.frozen(tmp_path / "new", paper))
+    assert len([u for u in fresh if u.name.startswith("noise")]) > len([n for n in split if n.startswith("noise")])
+    again = {u.name: (len(u.lanes), u.digest) for u in campaign.plan(campaign.resolve_config(tmp_path, "paper"))}
+    assert again == split
+    p3 = {u.name: (len(u.lanes), u.digest) for u in campaign.plan(campaign.resolve_config(tmp_path, "paper3"))}
+    assert {n: p3[n] for n in split} == split
+    recorded = campaign.resolve_config(tmp_path, "paper").unit_parts
+    assert f"noise:{paper.total_steps}:baselines={sum(n.startswith('noise') for n in split)}" in recorded
+
+
+def test_unit_parts_are_checked_and_a_recorded_split_over_memory_is_one_line():
+    paper = configs.preset("paper")
+    assert configs.with_overrides(paper, ["unit_parts=noise:1024000:baselines=3"]).unit_parts == (
+        "noise:1024000:baselines=3",)
+    for bad in ("noise", "noise=0", "noise=two"):
+        with pytest.raises(ValueError, match=f"unit_parts item '{bad}': expected POOL=K"):
+            configs.with_overrides(paper, [f"unit_parts={bad}"])
+    tight = dataclasses.replace(paper, unit_parts=("noise:1024000:baselines=1",), unit_lanes=100)
+    with pytest.raises(ValueError, match=r"unit_parts noise:1024000:baselines=1 gives units of 800 lanes, over the "
+                                         r"100 that unit_memory_gib / unit_lanes allow; --set unit_parts="):
+        campaign.plan(tight)
+    three = campaign.plan(dataclasses.replace(paper, unit_parts=("noise:1024000:baselines=3",)))
+    assert [len(u.lanes) for u in three if u.name.startswith("noise")] == [267, 267, 266]
