@@ -23,6 +23,8 @@ def _first(curve, steps, thr):
     hit = np.flatnonzero(np.asarray(curve) >= thr)
     return f"{int(steps[hit[0]]):,}" if hit.size else "never"
 
+UNIT_LAYOUT = ("unit_parts", "unit_lanes", "unit_memory_gib")  # how lanes are cut into units: no lane's outcome
+
 
 def compare(folder, base, preset: str = "paper") -> str:
     """compare.md's text for the pilots of ``folder`` against the units (and pilots) of ``base``."""
@@ -33,7 +35,7 @@ def compare(folder, base, preset: str = "paper") -> str:
                          f"{len(base_cfg)}")
     cfg, base_cfg = cfg[0], base_cfg[0]
     a, b = cfg.to_dict(), base_cfg.to_dict()
-    changed = {k: (b[k], a[k]) for k in a if a[k] != b[k]}
+    changed = {k: (b[k], a[k]) for k in a if a[k] != b[k] and k not in UNIT_LAYOUT}
     base_runs = {ln: (curves, j) for ln, _, curves, j in
                  (x for fig in ("fig3", "fig4", "fig5", "fig6") for x in collect.lanes_of(
                      collect.finished_train_units(base, base_cfg), fig))}

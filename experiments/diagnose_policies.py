@@ -66,15 +66,17 @@ def table(rows: dict, task: str, thr: float) -> str:
     terms = [t for t in TERMS if weights[t] > 0]
     metrics = [k for k in next(iter(rows.values())) if not k.startswith(("term:", "ok:")) and k not in ("return", "success")]
     head = (["group", "n", "normalised return", "physically solved"] + [f"{t} (w {weights[t]:g})" for t in terms]
-            + [f"{m} (ok)" for m in metrics])
+            + [m + (" (ok)" if "ok:" + m in next(iter(rows.values())) else " (median)") for m in metrics])
     lines = [f"threshold {thr:.2f} (normalised return); reward terms: episode means in [0, 1]; physical metrics: "
-             f"means over the evaluation window, (ok) the fraction of rollouts meeting the criterion", "",
+             f"means over the evaluation window, (ok) the fraction of rollouts meeting the criterion; "
+             f"normal force / F*: over the episode, mean (median) over rollouts", "",
              "| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
     for name, r in rows.items():
         ret = r["return"]
         cells = [name, str(len(ret)), f"{ret.mean():.3f} [{ret.min():.3f}, {ret.max():.3f}]", f"{r['success'].mean():.0%}"]
         cells += [f"{r['term:' + t].mean():.3f}" for t in terms]
-        cells += [f"{np.nanmean(r[m]):.3f}" + (f" ({r['ok:' + m].mean():.0%})" if "ok:" + m in r else "") for m in metrics]
+        cells += [f"{np.nanmean(r[m]):.3f}" + (f" ({r['ok:' + m].mean():.0%})" if "ok:" + m in r
+                                               else f" ({np.nanmedian(r[m]):.3f})") for m in metrics]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

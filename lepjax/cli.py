@@ -150,7 +150,7 @@ def _plot(args):
     for line in left:
         print(f"  not drawn, {line}")
     if left:
-        print(f"  (`lepjax campaign status {args.out}` shows the units; --partial draws what is trained)")
+        print(f"  (`lepjax campaign status {args.out} --preset P` shows the units of preset P; --partial draws what is trained)")
     return 0
 
 

@@ -99,25 +99,26 @@ def test_lep_fallback_is_per_stage_and_leaves_the_other_stages_digests():
 
 
 def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
-    """Every committed paper unit (experiments/results/paper) made with the config that folder records,
+    """Every committed unit of experiments/results/paper made with a config that folder records,
     and each one trained on a GPU within 15 % of the plan's estimate (train units: their train seconds
     against the estimate without compilation, which a unit compiled ahead does not wait for, and their
     compile seconds within the model's), so the budget a device call gives a worker starts only units
     that fit (a unit trained elsewhere, e.g. lep2 on a CPU, is not timed)."""
     results_dir = REPO / "experiments" / "results" / "paper"
-    cfg = campaign.resolve_config(results_dir, "paper")
     root = results_dir / "units"
-    by_name = {u.name: u for u in campaign.plan(cfg)}
+    by_name = {}  # every unit of the configs that folder records (paper3's plan holds paper's units)
+    for cfg in reversed(campaign.recorded_configs(results_dir)):
+        by_name.update({u.name: (cfg, u) for u in campaign.plan(cfg)})
     done = [d.name for d in sorted(root.iterdir()) if (d / "record.json").exists()]
     on_gpu = [n for n in done if "H100" in records.read_record(root, n)["device"]
               or "H200" in records.read_record(root, n)["device"]]
     assert {"ppo", "lep1", "lep1_ddpg", "noise.0", "lep2_ddpg", "noise.1"} <= set(on_gpu)  # from the GPU runs
     for name in done:
         rec = records.read_record(root, name)
-        assert rec["digest"] == by_name[name].digest, f"{name}: made with another config"
+        assert name in by_name and rec["digest"] == by_name[name][1].digest, f"{name}: made with another config"
         if name not in on_gpu:
             continue
-        u = by_name[name]
+        cfg, u = by_name[name]
         if rec["kind"] == "lep":  # its LEPs in one program, or (recorded before) one program per h
             est = costs.lep_estimate_s(cfg, together=rec["counts"].get("lep_fit") == "together")
             assert abs(est - rec["wall_s"]) <= 0.15 * rec["wall_s"], (name, est, rec["wall_s"])

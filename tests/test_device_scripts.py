@@ -48,7 +48,15 @@ def test_start_collect_unpack_complete_the_campaign_here(tmp_path):
                              capture_output=True, text=True, check=True).stdout
         assert log.count("unpacked") == len(list((tmp_path / out).glob("*.tar.gz")))
     assert [r["state"] for r in campaign.status(results, TINY3)] == ["done"] * len(units)
-    assert campaign.recorded_configs(results) == [TINY3]  # campaign.json came with the units
+    assert campaign.recorded_configs(results) == [campaign.frozen(tmp_path / "none", TINY3)]  # came with the units
+    later = json.loads((results / "campaign.json").read_text())  # a config the worker recorded after the start
+    later["configs"]["tiny:fig4"] = dict(later["configs"]["tiny:fig3"], figures=["fig4"])
+    (tmp_path / "out5").mkdir()
+    (tmp_path / "out5" / "campaign.json").write_text(json.dumps(later))
+    log = subprocess.run(["bash", str(DEVICE / "unpack_units.sh"), str(tmp_path / "out5"), str(results)],
+                         capture_output=True, text=True, check=True).stdout
+    assert "campaign.json: added tiny:fig4" in log
+    assert sorted(json.loads((results / "campaign.json").read_text())["configs"]) == ["tiny:fig3", "tiny:fig4"]
     assert not list((results / "units").glob(".tmp-*"))
     again = subprocess.run(["bash", str(DEVICE / "unpack_units.sh"), str(tmp_path / "out2"), str(results)],
                            capture_output=True, text=True, check=True).stdout

@@ -21,7 +21,7 @@ def diagnose_policies():
 def test_saved_policies_beside_the_scripted_modes(diagnose_policies, tmp_path, capsys):
     out = tmp_path / "force.md"
     args = [str(REPO / "experiments/results/paper"), "--unit", "lep1_ddpg", "--task", "force", "--policies", "2",
-            "--scripted-instances", "1", "--out", str(out)]
+            "--scripted-instances", "1", "--preset", "paper", "--out", str(out)]
     assert diagnose_policies.main(args) == 0
     text = out.read_text()
     assert text.startswith("# lep1_ddpg on force: 2 policies") and "normal force / F*" in text
@@ -38,7 +38,7 @@ def test_bad_input_is_one_line(diagnose_policies, tmp_path, capsys):
     assert diagnose_policies.main([results, "--task", "push", "--out", str(tmp_path / "x.md")]) == 2
     assert capsys.readouterr().err.strip() == (
         "diagnose_policies: --task push: expected one of ['circle', 'circle_force', 'force', 'reach']")
-    assert diagnose_policies.main([results, "--unit", "noise.7", "--out", str(tmp_path / "x.md")]) == 2
+    assert diagnose_policies.main([results, "--preset", "paper", "--unit", "noise.7", "--out", str(tmp_path / "x.md")]) == 2
     assert "--unit noise.7: no such unit" in capsys.readouterr().err
-    assert diagnose_policies.main([results, "--unit", "noise.0", "--out", str(tmp_path / "x.md")]) == 2
+    assert diagnose_policies.main([results, "--preset", "paper", "--unit", "noise.0", "--out", str(tmp_path / "x.md")]) == 2
     assert "noise.0 saved no force policies" in capsys.readouterr().err

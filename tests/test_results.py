@@ -65,14 +65,14 @@ def test_fig7_pooled_methods_are_the_papers():
 def test_campaign_lines_count_the_runs_of_the_finished_paper_units(tmp_path):
     import numpy as np
 
-    from lepjax.experiments import campaign, configs
+    from lepjax.experiments import campaign
     from lepjax.runtime import records
 
     assert results.campaign_lines(tmp_path) == []  # no units there
     root = results.PAPER_CAMPAIGN
     lines = results.campaign_lines(root)
     assert lines, f"{root} holds committed paper units"
-    cfg = configs.preset("paper")
+    cfg = campaign.resolve_config(root, "paper")  # the split into units that folder records
     done = [u for u in campaign.plan(cfg) if records.is_done(f"{root}/units", u.name)]
     assert f"{len(done)} of {len(campaign.plan(cfg))} units done" in "\n".join(lines)
     runs = {}  # (fig, task, group) -> [(solved, final)], over every finished train unit

@@ -64,8 +64,9 @@ pack() {  # every finished unit not sent yet -> $OUT/<unit>.tar.gz (8 files at m
   [ -e "$PROBE_LOG" ] && cp "$PROBE_LOG" "$OUT/probe.log"  # the probe's and the worker's output so far,
   [ -e "$LOG" ] && grep -v -i warn "$LOG" | tail -c 4M > "$OUT/worker.log"  # with every call
   local n=$(ls "$OUT" 2>/dev/null | wc -l)
-  if [ -e "$WORK/campaign.json" ] && ! grep -qx campaign.json "$SENT" && [ "$n" -lt 8 ]; then
-    cp "$WORK/campaign.json" "$OUT/" && echo campaign.json >> "$SENT" && n=$((n + 1))  # the configs it ran
+  if [ -e "$WORK/campaign.json" ] && ! cmp -s "$WORK/campaign.json" "$GPU_DIR/campaign.sent.json" && [ "$n" -lt 8 ]; then
+    # the configs it ran, again whenever the worker records another one (a new preset's, after the start)
+    cp "$WORK/campaign.json" "$OUT/" && cp "$WORK/campaign.json" "$GPU_DIR/campaign.sent.json" && n=$((n + 1))
   fi
   for d in "$WORK"/units/*/; do
     u=$(basename "$d")

@@ -4,9 +4,20 @@
 SRC=${1:?folder with <unit>.tar.gz}; RESULTS=${2:?results folder}
 mkdir -p "$RESULTS/units"
 if [ -e "$SRC/campaign.json" ]; then  # the configs the worker ran: needed by `campaign status`, `bench runs`
-  if [ -e "$RESULTS/campaign.json" ]; then echo "campaign.json: already here, kept"
-  else cp "$SRC/campaign.json" "$RESULTS/campaign.json.tmp" && mv "$RESULTS/campaign.json.tmp" "$RESULTS/campaign.json" \
-    && echo "campaign.json: copied"; fi
+  # merged: a config the worker recorded that this folder lacks (a new preset's) is added; one both hold
+  # is kept as here (the worker's came from this folder)
+  python3 - "$SRC/campaign.json" "$RESULTS/campaign.json" <<'PY' || exit 1
+import json, os, sys
+src, dst = sys.argv[1:]
+theirs = json.load(open(src))
+ours = json.load(open(dst)) if os.path.exists(dst) else {**theirs, "configs": {}}
+new = sorted(set(theirs["configs"]) - set(ours["configs"]))
+ours["configs"].update({k: theirs["configs"][k] for k in new})
+with open(dst + ".tmp", "w") as f:
+    json.dump(ours, f, indent=1)
+os.replace(dst + ".tmp", dst)
+print(f"campaign.json: {'added ' + ', '.join(new) if new else 'nothing new, kept'}")
+PY
 fi
 for f in "$SRC"/*.tar.gz; do
   [ -e "$f" ] || continue

@@ -27,7 +27,7 @@ GPU_COST = {
     "lep_step_s_per_h": 2.9e-5,  # LEP training: seconds per gradient step and window step of the longest h
     # (the same fit; the LEPs of all h train as lanes of one program, latency-bound: the longest h's time)
     "compile_s": 60.0,  # a DDPG unit's programs, cold, --xla_gpu_autotune_level=0 (paper units: 57 / 55 s H100, 45 s H200)
-    "ppo_compile_s": 36.0,  # a PPO unit's programs (H200 paper ppo: 36 s)
+    "ppo_compile_s": 82.0,  # a PPO unit's programs, cold (H200: paper ppo 36 s with default flags, paper3 more_ppo 82 s with autotuning off)
 }
 
 

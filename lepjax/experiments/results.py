@@ -281,6 +281,19 @@ def default_path(out_root) -> Path:
     return Path(out_root) / "RESULTS.md"
 
 
+def diagnosis_lines(results) -> list:
+    """Markdown lines with each report ``experiments/diagnose_policies.py`` wrote into
+    ``results/diagnosis/`` (its title one level down), [] if none."""
+    reports = sorted((Path(results) / "diagnosis").glob("*.md"))
+    if not reports:
+        return []
+    lines = ["", f"## What the trained policies do (`experiments/diagnose_policies.py`, `{results}/diagnosis/`)"]
+    for path in reports:
+        text = path.read_text().strip().splitlines()
+        lines += ["", "#" + text[0] if text and text[0].startswith("# ") else f"### {path.name}", *text[1:]]
+    return lines
+
+
 def write_results(out_root, path=None, force: bool = False, campaign=None) -> str:
     """Write the results table of ``out_root`` to ``path`` (default ``default_path``) and return it,
     with ``campaign_lines(campaign)`` (a paper-scale results folder) after it if given. Refuses
@@ -329,6 +342,8 @@ def write_results(out_root, path=None, force: bool = False, campaign=None) -> st
                   "The paper-scale rows come from `lepjax campaign run experiments/results/paper --preset paper` (a GPU), then this command."]
     if campaign is not None and Path(campaign).resolve() != Path(out_root).resolve():
         lines += campaign_lines(campaign)
+    if campaign is not None:
+        lines += diagnosis_lines(campaign)
     text = "\n".join(lines) + "\n"
     atomic_write_text(path, text)
     return text
