@@ -67,9 +67,9 @@ def table(rows: dict, task: str, thr: float) -> str:
     metrics = [k for k in next(iter(rows.values())) if not k.startswith(("term:", "ok:")) and k not in ("return", "success")]
     head = (["group", "n", "normalised return", "physically solved"] + [f"{t} (w {weights[t]:g})" for t in terms]
             + [m + (" (ok)" if "ok:" + m in next(iter(rows.values())) else " (median)") for m in metrics])
+    force_note = "; normal force / F*: over the episode, mean (median) over rollouts" if "normal force / F*" in metrics else ""
     lines = [f"threshold {thr:.2f} (normalised return); reward terms: episode means in [0, 1]; physical metrics: "
-             f"means over the evaluation window, (ok) the fraction of rollouts meeting the criterion; "
-             f"normal force / F*: over the episode, mean (median) over rollouts", "",
+             f"means over the evaluation window, (ok) the fraction of rollouts meeting the criterion{force_note}", "",
              "| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
     for name, r in rows.items():
         ret = r["return"]
