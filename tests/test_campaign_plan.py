@@ -165,7 +165,7 @@ def test_unit_parts_are_checked_and_a_recorded_split_over_memory_is_one_line():
             configs.with_overrides(paper, [f"unit_parts={bad}"])
     tight = dataclasses.replace(paper, unit_parts=("noise:1024000:baselines=1",), unit_lanes=100)
     with pytest.raises(ValueError, match=r"unit_parts noise:1024000:baselines=1 gives units of 800 lanes, over the "
-                                         r"100 that unit_memory_gib / unit_lanes allow; --set unit_parts="):
+                                         r"100 that unit_memory_gib / unit_lanes allow; a results folder keeps the split"):
         campaign.plan(tight)
     three = campaign.plan(dataclasses.replace(paper, unit_parts=("noise:1024000:baselines=3",)))
     assert [len(u.lanes) for u in three if u.name.startswith("noise")] == [267, 267, 266]

@@ -68,8 +68,8 @@ def _pack(config, name, program, lanes, deps, parts: dict) -> list:
             most = costs.memory_lanes(config, program, steps)
             if -(-len(pool) // k) > most:
                 raise ValueError(f"config: unit_parts {key}={recorded[key]} gives units of {-(-len(pool) // k)} lanes, "
-                                 f"over the {most} that unit_memory_gib / unit_lanes allow; --set unit_parts= to re-split "
-                                 "(a new results folder)")
+                                 f"over the {most} that unit_memory_gib / unit_lanes allow; a results folder keeps the split "
+                                 "its campaign.json records: use a new folder, or --set unit_parts=POOL=K,...")
         else:
             k = -(-len(pool) // costs.max_lanes(config, program, steps))
         parts[key] = k
