@@ -104,3 +104,37 @@ def test_measure_window_returns_its_files_and_keeps_the_cache_of_its_compile(tmp
     assert len(pair) == 1 and pair[0]["pair_ratio"] > 0, rows
     assert "ddpg:1:2:11" in json.loads((out / "kernels.json").read_text())["kernels"]
     assert any(keep.glob("jit_*")), "the no-autotuning compile left nothing in the kept cache"
+
+
+def test_slim_wheels_drops_the_viewer_and_test_data_and_their_record_lines(tmp_path):
+    """A wheel with the members slim_wheels drops and some it keeps: the dropped ones and their RECORD
+    lines go, every kept member is byte for byte the same, and RECORD names exactly the members left."""
+    import zipfile
+    sys.path.insert(0, str(DEVICE))
+    try:
+        import slim_wheels
+    finally:
+        sys.path.remove(str(DEVICE))
+    kept = {"mujoco/__init__.py": b"import os\n", "mujoco/_render.cpython-312-x86_64-linux-gnu.so": b"\0" * 64,
+            "mujoco/mjx/_src/io.py": b"x = 1\n", "mujoco/mjx/_src/test_util.py": b"y = 2\n"}
+    dropped = {"mujoco/experimental/studio/ux.so": b"\1" * 999, "mujoco/_render_filament.cpython-312.so": b"\2",
+               "mujoco/mjrf.py": b"from mujoco._render_filament import *\n",
+               "mujoco/mjx/test_data/humanoid/humanoid.xml": b"<mujoco/>", "mujoco/mjx/_src/io_test.py": b"t\n"}
+    record = "mujoco-3.17.0.dist-info/RECORD"
+    wheel = tmp_path / "mujoco-3.17.0-cp312-cp312-manylinux_2_28_x86_64.whl"
+    with zipfile.ZipFile(wheel, "w") as z:
+        for name, data in {**kept, **dropped}.items():
+            z.writestr(name, data)
+        z.writestr(record, "".join(f"{n},sha256=x,{len(d)}\n" for n, d in {**kept, **dropped}.items())
+                   + f"{record},,\n")
+    untouched = tmp_path / "glfw-2.11.1-py2.py3-none-any.whl"
+    with zipfile.ZipFile(untouched, "w") as z:
+        z.writestr("glfw/__init__.py", b"")
+    before = untouched.read_bytes()
+    slim_wheels.main(str(tmp_path))
+    with zipfile.ZipFile(wheel) as z:
+        names = set(z.namelist())
+        assert names == {*kept, record}
+        assert all(z.read(n) == d for n, d in kept.items())
+        assert {line.split(",")[0] for line in z.read(record).decode().splitlines()} == names
+    assert untouched.read_bytes() == before
