@@ -8,7 +8,7 @@ Rolls out, noise-free, the policies a finished train unit saved (the continuous-
 ``--scripted-instances`` of those instances. For each it reports the normalised return, the mean of
 every reward term over the episode (each in [0, 1]; ``tasks.reward_terms``), on the table tasks the
 mean normal force over the episode as a multiple of the target F*, and the physical
-criteria (``success.physical_success``: mean tilt, position error, speed ratio, contact and force
+criteria (``success.physical_criteria``: mean tilt, position error, speed ratio, contact and force
 fractions over the evaluation window) with how many rollouts meet each. A policy group whose terms
 sit where a partial mode's sit explores into that partial solution and stays there.
 
@@ -47,16 +47,11 @@ def summarise(traj: dict, params, task: str) -> dict:
     if task in C.TABLE_TASKS:  # pressing too lightly or too hard: the normal force over the episode / F*
         fz = np.asarray(traj["force"])[..., 2]
         out["normal force / F*"] = (fz * alive).sum(1) / alive.sum(1) / np.asarray(params.force, np.float64)
-    ok, metrics = jax.vmap(lambda tr, p: success.physical_success(task, tr, p))(traj, params)
+    ok, _ = jax.vmap(lambda tr, p: success.physical_success(task, tr, p))(traj, params)
+    crit, metrics = jax.vmap(lambda tr, p: success.physical_criteria(task, tr, p))(traj, params)
     out.update({k: np.asarray(v, np.float64) for k, v in metrics.items()})
     out["success"] = np.asarray(ok, np.float64)
-    crit = {"tilt": out["tilt"] < success.TILT_TOL, "pos_err": out["pos_err"] < success.POS_TOL}
-    if "speed_ratio" in out:
-        crit["speed_ratio"] = (out["speed_ratio"] > success.SPEED_BAND[0]) & (out["speed_ratio"] < success.SPEED_BAND[1])
-    if "contact_fraction" in out:
-        crit["contact_fraction"] = out["contact_fraction"] >= success.FORCE_FRACTION
-        crit["force_fraction"] = out["force_fraction"] >= success.FORCE_FRACTION
-    out.update({f"ok:{k}": v.astype(np.float64) for k, v in crit.items()})
+    out.update({f"ok:{k}": np.asarray(v, np.float64) for k, v in crit.items() if k in metrics})
     return out
 
 

@@ -2,7 +2,7 @@
 
 * ``atomic_writer`` / ``atomic_write_bytes`` / ``atomic_write_text``: a file appears whole or not at
   all, with the mode a plain ``open`` would give (0666 less the umask).
-* ``save_npz``: arrays into an .npz atomically, byte for byte the same for the same arrays (fixed zip
+* ``save_npz``: arrays into a deflated .npz atomically, byte for byte the same for the same arrays (fixed zip
   timestamps), so regenerated results compare equal as files.
 * ``check_writable(path, flag)``: called by every command before it computes anything.
 * ``read_json`` / ``load_npz``: every stored JSON / NPZ file lepjax reads goes through them; a missing,
@@ -77,14 +77,17 @@ two runs' identical arrays different files."""
 
 
 def save_npz(path, **arrays) -> None:
-    """``arrays`` into ``path`` as an uncompressed .npz that ``np.load`` reads, atomically and streamed
-    (``atomic_writer``); the bytes depend only on the names, order and contents of the arrays."""
+    """``arrays`` into ``path`` as a deflated .npz that ``np.load`` reads, atomically and streamed
+    (``atomic_writer``); the bytes depend only on the names, order and contents of the arrays. Deflated
+    because results folders are committed and travel to the GPU machine (64 MiB a call): learning curves
+    halve."""
     import numpy as np
 
-    with atomic_writer(path) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as z:
+    with atomic_writer(path) as f, zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as z:
         for name, value in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=NPZ_DATE_TIME)
             info.external_attr = 0o644 << 16
+            info.compress_type = zipfile.ZIP_DEFLATED  # zlib's default level: the same bytes every time
             with z.open(info, "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 

@@ -84,7 +84,7 @@ def test_lep_fallback_is_per_stage_and_leaves_the_other_stages_digests():
     late = configs.with_overrides(paper, ["fallback_unsolved=lep2"])
     assert (paper.fallback_unsolved, late.fallback_unsolved) == ((), ("lep2",))
     assert configs.preset("tiny").fallback_unsolved == ("lep1", "lep2")
-    assert campaign._from_dict({**paper.to_dict(), "fallback_unsolved": True}).fallback_unsolved == ("lep1", "lep2")
+    assert campaign.config_from_dict({**paper.to_dict(), "fallback_unsolved": True}).fallback_unsolved == ("lep1", "lep2")
     before, after = ({u.name: u.digest for u in campaign.plan(c)} for c in (paper, late))
     changed = {n for n in before if before[n] != after[n]}
     assert changed == {"lep2", "lep2_ddpg"}
@@ -143,7 +143,7 @@ def test_a_results_folder_keeps_its_units_through_a_refit_of_the_cost_model(tmp_
     after the cost model changed, so done units keep their names, lanes and digests; ``paper3`` in the
     same folder takes ``paper``'s split for the pools they share. A fresh folder follows the model."""
     paper = configs.preset("paper")
-    campaign._note_config(tmp_path, campaign.frozen(tmp_path, paper))
+    campaign.note_config(tmp_path, campaign.frozen(tmp_path, paper))
     split = {u.name: (len(u.lanes), u.digest) for u in campaign.plan(campaign.resolve_config(tmp_path, "paper"))}
     _refit(monkeypatch, 2.0)
     fresh = campaign.plan(campaign.frozen(tmp_path / "new", paper))

@@ -122,7 +122,7 @@ def test_damaged_files_are_named_with_the_fix(tmp_path, capsys):
 
     cfg = configs.preset("tiny", figures=("fig3",))
     (unit,) = [u for u in campaign.plan(cfg) if u.name == "fig3-noise"]
-    campaign._note_config(tmp_path, cfg)
+    campaign.note_config(tmp_path, cfg)
     d = tmp_path / "units" / "fig3-noise"
     d.mkdir(parents=True)
     records.write_json(d / "record.json", {"digest": unit.digest, "counts": {}})

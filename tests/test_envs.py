@@ -7,12 +7,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from lepjax.envs import AutoReset, episode_length_of, make, physical_success, rollout, threshold
+from lepjax.envs import AutoReset, episode_length_of, make, physical_criteria, physical_success, rollout, threshold
 from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
 from lepjax.envs.pointmass import pointmass_expert
 from lepjax.envs.reference import PlainArm
 from lepjax.envs.scripted import DAMPING_COMPENSATION, modes, scripted_rollouts
+from lepjax.envs.success import POS_TOL, TILT_TOL
 
 KUKA = ("reach", "force", "circle", "circle_force")
 
@@ -236,6 +237,11 @@ def test_scripted_full_solution_beats_threshold_and_partials_do_not(name):
         assert np.all(score[i] < thr), (name, mode, score[i])
         assert not phys[i].any(), (name, mode)
     assert np.all((score >= 0) & (score <= 1))
+    crit, met = jax.vmap(jax.vmap(lambda tr, pp: physical_criteria(name, tr, pp)), in_axes=(0, None))(out, params)
+    assert set(crit) == {"alive", *met}
+    np.testing.assert_array_equal(np.logical_and.reduce([np.asarray(v) for v in crit.values()]), phys)
+    np.testing.assert_array_equal(crit["tilt"], np.asarray(met["tilt"]) < TILT_TOL)
+    np.testing.assert_array_equal(crit["pos_err"], np.asarray(met["pos_err"]) < POS_TOL)
 
 
 def _calibration_module():

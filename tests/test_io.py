@@ -3,6 +3,7 @@ import errno
 import json
 import os
 import stat
+import zipfile
 
 import numpy as np
 import pytest
@@ -107,6 +108,10 @@ def test_save_npz_is_the_same_bytes_for_the_same_arrays_and_loads_back(tmp_path,
             np.testing.assert_array_equal(z[k], v)
     lio.save_npz(tmp_path / "c.npz", **{**arrays, "n": np.int64(4)})
     assert (tmp_path / "c.npz").read_bytes() != (tmp_path / "a.npz").read_bytes()
+    with zipfile.ZipFile(tmp_path / "a.npz") as z:  # deflated: committed results folders stay small
+        assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_DEFLATED}
+    lio.save_npz(tmp_path / "big.npz", curve=np.zeros((400, 20)))
+    assert (tmp_path / "big.npz").stat().st_size < 400 * 20 * 8 / 10
 
 
 def test_git_commit_is_read_once_per_process(monkeypatch):

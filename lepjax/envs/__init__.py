@@ -10,7 +10,7 @@ from lepjax.envs.base import Environment
 from lepjax.envs.kuka import KukaEnv, KukaState
 from lepjax.envs.pointmass import PointMassEnv, PointMassParams, pointmass_expert
 from lepjax.envs.rollout import rollout
-from lepjax.envs.success import THRESHOLDS, physical_success, threshold
+from lepjax.envs.success import THRESHOLDS, physical_criteria, physical_success, threshold
 from lepjax.envs.tasks import TaskParams
 from lepjax.envs.tasks import sample_params as sample_task_params
 from lepjax.envs.wrappers import AutoReset
@@ -38,4 +38,4 @@ def episode_length_of(env, params):
 
 __all__ = ["make", "ENV_NAMES", "episode_length_of", "sample_task_params", "Environment", "KukaEnv", "KukaState",
            "TaskParams", "PointMassEnv", "PointMassParams", "pointmass_expert", "rollout", "AutoReset",
-           "THRESHOLDS", "threshold", "physical_success"]
+           "THRESHOLDS", "threshold", "physical_success", "physical_criteria"]

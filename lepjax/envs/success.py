@@ -17,6 +17,8 @@ as 0.005. Now reach goals keep REACH_MIN_START_DIST from the start tip, the inst
 the dexterous workspace (kuka_constants.py), the contact force observed is that of the returned
 state, and the thresholds were recalibrated on 200 instances per task with both margins >= 0.02.
 """
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -47,18 +49,36 @@ def threshold(task: str) -> float:
     return THRESHOLDS[task]
 
 
-def physical_success(task, traj: dict, params) -> tuple[jax.Array, dict]:
-    """Physical criteria of one rollout (``lepjax.envs.rollout.rollout`` output, time axis first).
+def physical_criteria(task, traj: dict, params) -> tuple[dict, dict]:
+    """The physical criteria of one rollout (``lepjax.envs.rollout.rollout`` output, time axis first),
+    each on its own: (criteria, metrics).
 
     ``task``: the instance's task name, or None to take it from ``params.task_id`` (multi-task env).
     The evaluation window is the last WINDOW fraction of the instance's *own* episode
     (``tasks.episode_length_of``), so a rollout longer than that (the multi env's 500 steps on a
-    300-step instance) is judged on the same steps as in the single-task env. Returns (success bool,
-    metrics dict of scalars; with ``task=None`` every metric, NaN where the task has none). vmap
-    over a batch of rollouts and params.
+    300-step instance) is judged on the same steps as in the single-task env. ``metrics``: scalars
+    (tilt rad, pos_err m, speed_ratio x v*, contact_fraction, force_fraction); ``criteria``: a bool
+    scalar per metric it bounds, plus "alive" (no termination within the episode). With ``task=None``
+    every entry, NaN metrics and True criteria where the task has none. vmap over a batch of rollouts
+    and params. ``physical_success`` is their conjunction.
     """
+    keep = _kept(task)
+    crit, m = _criteria(traj, params)
+    return {k: crit[k] for k in ["alive", *keep]}, {k: m[k] for k in keep}
+
+
+def _kept(task) -> list:
+    """The metrics ``physical_criteria`` returns for ``task`` (None: all)."""
     if task is not None and task not in C.TASKS:
         raise ValueError(f"unknown task {task!r}; expected one of {C.TASKS} or None")
+    if task is None:
+        return ["tilt", "pos_err", "speed_ratio", "contact_fraction", "force_fraction"]
+    return ["tilt", "pos_err"] + (["speed_ratio"] if task in C.CIRCLE_TASKS else []) + (
+        ["contact_fraction", "force_fraction"] if task in C.TABLE_TASKS else [])
+
+
+def _criteria(traj: dict, params) -> tuple[dict, dict]:
+    """Every criterion and metric of ``physical_criteria`` for the task of ``params.task_id``."""
     n = traj["ee_pos"].shape[0]
     length = jnp.minimum(episode_length_of(params), n)
     frac = jnp.asarray([WINDOW[t] for t in C.TASKS])[params.task_id]
@@ -66,7 +86,6 @@ def physical_success(task, traj: dict, params) -> tuple[jax.Array, dict]:
     win = (t >= length - jnp.round(frac * length).astype(jnp.int32)) & (t < length)
     mean = lambda x: jnp.sum(jnp.where(win, x, 0.0)) / jnp.sum(win)  # noqa: E731
     pos, vel, tilt, force = (traj[k] for k in ("ee_pos", "ee_vel", "tilt", "force"))
-    alive = jnp.all(traj["alive"] | ~win) & ~jnp.any(traj["terminated"] & (t < length))
     circle, table = is_circle(params), has_table(params)
     m = {"tilt": mean(tilt)}
     err = pos - params.goal
@@ -78,11 +97,17 @@ def physical_success(task, traj: dict, params) -> tuple[jax.Array, dict]:
     m["contact_fraction"] = jnp.where(table, mean((force[:, 2] > 1e-3).astype(jnp.float32)), jnp.nan)
     m["force_fraction"] = jnp.where(table, mean((jnp.abs(force[:, 2] - params.force) < FORCE_TOL).astype(jnp.float32)),
                                     jnp.nan)
-    speed_ok = (m["speed_ratio"] > SPEED_BAND[0]) & (m["speed_ratio"] < SPEED_BAND[1])
-    force_ok = (m["contact_fraction"] >= FORCE_FRACTION) & (m["force_fraction"] >= FORCE_FRACTION)
-    ok = alive & (m["tilt"] < TILT_TOL) & (m["pos_err"] < POS_TOL) & (~circle | speed_ok) & (~table | force_ok)
-    if task is not None:
-        keep = ["tilt", "pos_err"] + (["speed_ratio"] if task in C.CIRCLE_TASKS else []) + (
-            ["contact_fraction", "force_fraction"] if task in C.TABLE_TASKS else [])
-        m = {k: m[k] for k in keep}
-    return ok, m
+    crit = {"alive": jnp.all(traj["alive"] | ~win) & ~jnp.any(traj["terminated"] & (t < length)),
+            "tilt": m["tilt"] < TILT_TOL, "pos_err": m["pos_err"] < POS_TOL,
+            "speed_ratio": ~circle | ((m["speed_ratio"] > SPEED_BAND[0]) & (m["speed_ratio"] < SPEED_BAND[1])),
+            "contact_fraction": ~table | (m["contact_fraction"] >= FORCE_FRACTION),
+            "force_fraction": ~table | (m["force_fraction"] >= FORCE_FRACTION)}
+    return crit, m
+
+
+def physical_success(task, traj: dict, params) -> tuple[jax.Array, dict]:
+    """(success bool: every criterion of ``physical_criteria`` met, its metrics dict). Judged on the
+    task of ``params.task_id``; ``task`` (or None) only selects the metrics returned. vmap as there."""
+    keep = _kept(task)
+    crit, m = _criteria(traj, params)
+    return functools.reduce(jnp.logical_and, crit.values()), {k: m[k] for k in keep}

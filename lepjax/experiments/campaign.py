@@ -30,7 +30,6 @@ each), ``failed/<name>.json`` (the last failure), ``campaign.json`` (the configs
 folder exists is done; one whose digest differs from the plan's was made with another config, and
 the campaign refuses to mix them.
 """
-import dataclasses
 import threading
 import time
 import traceback
@@ -41,99 +40,15 @@ import jax
 
 from lepjax import validation as V
 from lepjax.experiments import configs as K
-from lepjax.experiments import costs
-from lepjax.experiments import lanes as LN
 from lepjax.experiments import units as U
+from lepjax.experiments.campaign_plan import (config_key, config_from_dict, frozen, note_config, plan,
+                                              recorded_configs, resolve_config)
 from lepjax.runtime import claims, records
 from lepjax.runtime.programs import COMPILE_WORKERS, CPU_FAST_COMPILE, Registry
 
-FORMAT = "lepjax.experiments.campaign/1"
 AHEAD = 2
 """Train units set up and compiled in the background while one runs (ours: two keep XLA busy on a
 2-core CPU through a short LEP unit, and cost a GPU host nothing)."""
-
-def _pack(config, name, program, lanes, deps, parts: dict) -> list:
-    """``lanes`` as units of equal size, grouped by steps and preset into pools: each pool cut into as
-    many units as ``config.unit_parts`` records for it, else into units of at most ``costs.max_lanes``.
-    ``parts`` gets each pool's count ("name:steps:agent" -> k)."""
-    groups = {}
-    for ln in lanes:
-        groups.setdefault((LN.steps_of(config, ln), ln.agent), []).append(ln)
-    recorded = dict(p.rsplit("=", 1) for p in config.unit_parts)
-    out = []
-    for (steps, agent), pool in groups.items():
-        key = f"{name}:{steps}:{agent}"
-        if key in recorded:
-            k = min(int(recorded[key]), len(pool))
-            most = costs.memory_lanes(config, program, steps)
-            if -(-len(pool) // k) > most:
-                raise ValueError(f"config: unit_parts {key}={recorded[key]} gives units of {-(-len(pool) // k)} lanes, "
-                                 f"over the {most} that unit_memory_gib / unit_lanes allow; a results folder keeps the split "
-                                 "its campaign.json records: use a new folder, or --set unit_parts=POOL=K,...")
-        else:
-            k = -(-len(pool) // costs.max_lanes(config, program, steps))
-        parts[key] = k
-        size = -(-len(pool) // k)
-        for j in range(k):
-            part = tuple(pool[j * size:(j + 1) * size])
-            nm = name if k == 1 and len(groups) == 1 else f"{name}.{len(out)}"
-            out.append(U.Unit(nm, "train", program, part, tuple(deps),
-                              costs.estimate_s(config, "train", program, len(part), steps)))
-    return out
-
-
-def _prefix(config: K.CampaignConfig) -> str:
-    """Unit names of a campaign over some figures only carry them (``fig3-noise``), so campaigns over
-    other figure sets can share a results folder."""
-    return "" if config.figures == K.FIGS else "-".join(config.figures) + "-"
-
-
-def plan(config: K.CampaignConfig, parts: dict = None) -> list:
-    """The units of ``config``, in an order that runs each after its inputs, with digests set.
-    ``parts`` (a dict, if given) gets how many units each pool of lanes was cut into (``_pack``)."""
-    parts = {} if parts is None else parts
-    base = lambda ln: ln.seed == 0 and ln.agent == "baselines" and ln.method in LN.PAPER_METHODS  # noqa: E731
-    fig = LN.figure_lanes(config)
-    pipe = LN.pipeline_lanes(config)
-    p = _prefix(config)
-    pick = lambda pred: [ln for ln in fig if pred(ln)]  # noqa: E731
-    is_noise = lambda ln: ln.method in LN.FAMILIES and ln.method != "param_noise"  # noqa: E731
-    units = []
-    units += _pack(config, p + "noise", "noise", pick(lambda ln: base(ln) and is_noise(ln)), (), parts)
-    units += _pack(config, p + "ppo", "ppo", pick(lambda ln: base(ln) and ln.method == "ppo")
-                   + [ln for ln in pipe if ln.method == "ppo"], (), parts)
-    ppo_units = [u.name for u in units if u.program == "ppo" and any(ln.is_pipeline for ln in u.lanes)]
-    if LN.needs_lep1(config):
-        units.append(U.Unit(p + "lep1", "lep", "lep1", (), tuple(ppo_units), costs.estimate_s(config, "lep", "lep1", 0, 0)))
-    lep1_lanes = [ln for ln in pipe if ln.method == "lep"] + pick(lambda ln: base(ln) and ln.lep == "lep1")
-    units += _pack(config, p + "lep1_ddpg", "lep", lep1_lanes, (p + "lep1",), parts)
-    lep1_ddpg = [u.name for u in units if u.program == "lep" and any(ln.is_pipeline for ln in u.lanes)]
-    if LN.needs_lep2(config):
-        units.append(U.Unit(p + "lep2", "lep", "lep2", (), tuple(lep1_ddpg), costs.estimate_s(config, "lep", "lep2", 0, 0)))
-    units += _pack(config, p + "lep2_ddpg", "lep", pick(lambda ln: base(ln) and ln.lep == "lep2"), (p + "lep2",), parts)
-    # beyond the base lanes: other seeds, the methods beyond the paper, the Lillicrap preset
-    extra = lambda ln: not base(ln)  # noqa: E731
-    units += _pack(config, p + "more_noise", "noise", pick(lambda ln: extra(ln) and is_noise(ln) and ln.agent == "baselines"), (), parts)
-    units += _pack(config, p + "param_noise", "param_noise", pick(lambda ln: ln.method == "param_noise"), (), parts)
-    units += _pack(config, p + "more_ppo", "ppo", pick(lambda ln: extra(ln) and ln.method == "ppo"), (), parts)
-    lep_deps = tuple(u.name for u in units if u.kind == "lep")
-    units += _pack(config, p + "more_lep", "lep", pick(lambda ln: extra(ln) and ln.method == "lep" and ln.agent == "baselines"),
-                   lep_deps, parts)
-    units += _pack(config, p + "lillicrap_noise", "noise", pick(lambda ln: ln.agent == "lillicrap" and is_noise(ln)), (), parts)
-    units += _pack(config, p + "lillicrap_lep", "lep", pick(lambda ln: ln.agent == "lillicrap" and ln.method == "lep"),
-                   lep_deps, parts)
-    units = [u for u in units if u.kind == "lep" or u.lanes]
-    chain = lambda u: u.kind == "lep" or u.deps or u.program == "ppo" or any(ln.is_pipeline for ln in u.lanes)  # noqa: E731
-    units = [u for u in units if chain(u)] + [u for u in units if not chain(u)]  # the critical path first
-    digests = {}
-    out = []
-    for u in units:
-        deps = tuple(d for d in u.deps if d in {x.name for x in units})
-        u = dataclasses.replace(u, deps=deps)
-        digests[u.name] = U.digest(config, u, digests)
-        out.append(dataclasses.replace(u, digest=digests[u.name]))
-    return out
-
 
 # --------------------------------------------------------------------------- the results folder
 
@@ -153,55 +68,6 @@ def check_folder(results, config: K.CampaignConfig, units=None) -> None:
                 raise ValueError(
                     f"campaign: {units_root / u.name} was made with another config (digest {rec.get('digest')}, "
                     f"this plan's {u.digest}); use another results folder, or delete that unit to redo it")
-
-
-def config_key(config: K.CampaignConfig) -> str:
-    """The key of ``config`` in ``campaign.json``: its preset, and its figures if not all of them."""
-    return config.preset if config.figures == K.FIGS else f"{config.preset}:{'-'.join(config.figures)}"
-
-
-def _note_config(results, config) -> None:
-    path = Path(results) / "campaign.json"
-    doc = records.read_json(path, "campaign record") if path.exists() else {"format": FORMAT, "configs": {}}
-    doc["configs"][config_key(config)] = config.to_dict()
-    records.write_json(path, doc)
-
-
-def _from_dict(d: dict) -> K.CampaignConfig:
-    import dataclasses as dc  # noqa: PLC0415
-
-    fields = {f.name for f in dc.fields(K.CampaignConfig)}
-    return K.CampaignConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in fields})
-
-
-def frozen(results, config: K.CampaignConfig) -> K.CampaignConfig:
-    """``config`` with its split into units fixed (``unit_parts``): as given; else each pool as
-    ``results/campaign.json`` records it, for this config's key first, then for the folder's other
-    configs (``paper3`` shares ``paper``'s units); else as the cost model cuts it now. A results folder
-    keeps its units through refits of ``costs.GPU_COST``."""
-    if config.unit_parts:
-        return config
-    path = Path(results) / "campaign.json"
-    seen = records.read_json(path, "campaign record")["configs"] if path.exists() else {}
-    key = config_key(config)
-    known = {}
-    for k in sorted(seen, key=lambda k: k == key):  # this config's own record last: it wins
-        for part in seen[k].get("unit_parts") or ():
-            known[part.rsplit("=", 1)[0]] = part
-    parts = {}
-    plan(dataclasses.replace(config, unit_parts=tuple(known.values())), parts)
-    return dataclasses.replace(config, unit_parts=tuple(f"{k}={v}" for k, v in parts.items()))
-
-
-def recorded_configs(results, preset: str = None) -> list:
-    """The configs ``results/campaign.json`` records (of ``preset`` only, if given), their split into
-    units fixed (``frozen``)."""
-    path = Path(results) / "campaign.json"
-    if not path.exists():
-        raise ValueError(f"campaign: {results} holds no campaign (no campaign.json); run one there first")
-    seen = records.read_json(path, "campaign record")["configs"]
-    out = [frozen(results, _from_dict(d)) for d in seen.values()]
-    return [c for c in out if preset is None or c.preset == preset]
 
 
 def status(results, config: K.CampaignConfig) -> list:
@@ -309,7 +175,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     units_root, claims_dir, failed_dir = folders(results)
     check_folder(results, config, units)
     Path(results).mkdir(parents=True, exist_ok=True)
-    _note_config(results, config)
+    note_config(results, config)
     opts = CPU_FAST_COMPILE if config.cpu_fast_compile and jax.default_backend() == "cpu" else None
     # On a CPU the units' compilations and trainings share its cores: programs compile one at a time,
     # those of the units starting first (in plan order: the pipeline's chain first), then those compiled
@@ -488,20 +354,6 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
             "done": all_done, "seconds": time.time() - t_start, "parallel": parallel}
 
 
-def resolve_config(results, preset: str = None, pairs=()) -> K.CampaignConfig:
-    """The campaign's config: ``preset`` (or the one config ``results/campaign.json`` records), as
-    recorded there if it is (all figures), with the ``--set`` pairs applied."""
-    path = Path(results) / "campaign.json"
-    seen = records.read_json(path, "campaign record")["configs"] if path.exists() else {}
-    if preset is None:
-        if len(seen) != 1:
-            raise ValueError(f"campaign: give --preset ({'one of ' + str(sorted(seen)) if seen else 'e.g. paper'}); "
-                             f"{path} records {len(seen)} configs")
-        config = _from_dict(next(iter(seen.values())))
-    else:
-        config = _from_dict(seen[preset]) if preset in seen else K.preset(preset)
-    return frozen(results, K.with_overrides(config, pairs))
 
 
-
-__all__ = ["resolve_config", "frozen", "recorded_configs", "config_key", "folders", "plan", "status", "status_table", "run", "check_folder", "default_parallel_units"]
+__all__ = ["resolve_config", "frozen", "recorded_configs", "config_key", "config_from_dict", "note_config", "folders", "plan", "status", "status_table", "run", "check_folder", "default_parallel_units"]

@@ -277,14 +277,14 @@ def run_train(config: K.CampaignConfig, tp: TrainProgram, out, registry: Registr
         jax.block_until_ready(state)
     train_s = time.perf_counter() - t1
     lengths = LN.episode_lengths(lanes).astype(np.float64)
-    curve = np.asarray(state.curve, np.float64)
+    curve = np.asarray(state.curve)  # the program's float32, stored as it is (the .npz is committed)
     curve_n = curve / lengths[:, None]
     thr = np.asarray([envs.threshold(ln.task) for ln in lanes])
     arrays = {"curve": curve, "curve_normalised": curve_n, "eval_steps": np.asarray(tp.trainer.eval_steps),
               "threshold": thr, "episode_length": lengths, "final_normalised": curve_n[:, -1],
               "solved": curve_n[:, -1] >= thr}
     if tp.agent is ddpg:
-        arrays["explore"] = np.asarray(state.explore, np.float64)  # (L, n_evals, 4, act) sums per period
+        arrays["explore"] = np.asarray(state.explore)  # (L, n_evals, 4, act) float32 sums per period
     save_npz(out / "curves.npz", **arrays)
     keep = [j for j, ln in enumerate(lanes) if ln.is_pipeline]
     if keep:
