@@ -9,6 +9,11 @@ threshold + MARGIN (spec section 3, issue 14). Prints docs/tasks.md's Markdown t
 
     python experiments/calibrate_thresholds.py --instances 200
     python experiments/calibrate_thresholds.py --instances 200 --tasks reach --save /tmp/reach.npz
+    python experiments/calibrate_thresholds.py --instances 50 --tasks force --scale FORCE_SCALE=10
+
+``--scale NAME=VALUE`` is a sensitivity probe: the reward kernel's scale NAME (one of REWARD_SCALES, in
+``kuka_constants``) set to VALUE for this run. The frozen thresholds belong to the frozen scales, so
+the table then judges the midpoint rule's threshold of these scores instead; nothing is changed.
 """
 import argparse
 import sys
@@ -80,19 +85,63 @@ HEADER = ["| task | mode | what it does | min | mean | max | physical success | 
           "|---|---|---|---|---|---|---|---|"]
 
 
+REWARD_SCALES = ("POS_SCALE", "ORI_SCALE", "VEL_SCALE", "FORCE_SCALE")
+"""The reward kernels' scales (lepjax.envs.kuka_constants) that --scale may set."""
+
+
+def parse_scales(pairs) -> dict:
+    """{NAME: value} of the --scale NAME=VALUE pairs; SystemExit with one line for a bad pair."""
+    out = {}
+    for pair in pairs:
+        name, _, value = pair.partition("=")
+        if name not in REWARD_SCALES:
+            raise SystemExit(f"calibrate_thresholds: --scale {pair}: NAME must be one of {', '.join(REWARD_SCALES)}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            out[name] = float("nan")
+        if not out[name] > 0:
+            raise SystemExit(f"calibrate_thresholds: --scale {pair}: VALUE must be a number > 0 "
+                             f"(the frozen {name} is {getattr(C, name)})")
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--instances", type=int, default=200)
     ap.add_argument("--tasks", nargs="*", default=list(THRESHOLDS), choices=list(THRESHOLDS))
     ap.add_argument("--seed", type=int, default=CALIBRATION_SEED, help="default: CALIBRATION_SEED (do not change)")
     ap.add_argument("--save", help="write every score, success flag, metric and instance to this .npz")
+    ap.add_argument("--scale", nargs="*", default=[], metavar="NAME=VALUE",
+                    help=f"sensitivity probe: a reward scale ({', '.join(REWARD_SCALES)}) set for this run; "
+                         "the margins are then those of the midpoint rule's threshold")
     args = ap.parse_args(argv)
+    scales = parse_scales(args.scale)
+    frozen = {name: getattr(C, name) for name in scales}
+    for name, value in scales.items():
+        setattr(C, name, value)  # read when the reward is traced (tasks.reward_terms) ...
+    if scales:
+        jax.clear_caches()  # ... so no program traced with the frozen scales may serve
+    try:
+        return _calibrate_all(args, scales, frozen)
+    finally:
+        for name, value in frozen.items():
+            setattr(C, name, value)
+        if scales:
+            jax.clear_caches()
+
+
+def _calibrate_all(args, scales: dict, frozen: dict) -> int:
     ok, saved = True, {}
+    if scales:
+        print("sensitivity probe: " + ", ".join(f"{k} = {v:g} (frozen {frozen[k]:g})" for k, v in scales.items())
+              + "; thresholds: the midpoint rule's\n")
     print("\n".join(HEADER))
     for task in args.tasks:
         t0 = time.time()
         names, score, phys, params, met = calibrate(task, args.instances, args.seed)
-        rows, task_ok = table_rows(task, names, score, phys, THRESHOLDS[task], seconds=time.time() - t0)
+        thr = suggested_threshold(score) if scales else THRESHOLDS[task]
+        rows, task_ok = table_rows(task, names, score, phys, thr, seconds=time.time() - t0)
         print("\n".join(rows), flush=True)
         ok &= task_ok
         saved.update({f"{task}/score": score, f"{task}/phys": phys, f"{task}/modes": np.array(names)})

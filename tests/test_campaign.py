@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -481,3 +482,24 @@ def test_compare_sensitivity_sets_each_pilot_lane_beside_the_same_lane_of_the_ba
         row = f"| {ln.fig} | {ln.method} | {ln.value:g} | {ln.instance} | {bc['curve_normalised'][bj][-1]:.3f} | " \
               f"{c['curve_normalised'][j][-1]:.3f} |"
         assert row in text, row
+
+
+def test_an_interrupt_that_some_code_swallows_is_still_noted():
+    """SIGINT raises KeyboardInterrupt as before, and also sets the event the campaign's main loop
+    polls: one swallowed where it landed (a finaliser, a broad except) still stops the campaign. The
+    previous handler comes back."""
+    before = signal.getsignal(signal.SIGINT)
+    noted = threading.Event()
+    restore = campaign._note_interrupts(noted)
+    try:
+        assert signal.getsignal(signal.SIGINT) is not before
+        try:
+            signal.raise_signal(signal.SIGINT)
+            time.sleep(0.1)
+            raise AssertionError("SIGINT raised no KeyboardInterrupt")
+        except KeyboardInterrupt:
+            pass  # swallowed
+        assert noted.is_set()
+    finally:
+        restore()
+    assert signal.getsignal(signal.SIGINT) is before

@@ -279,6 +279,18 @@ def test_calibration_reports_both_margins_and_fails_below_the_rule(capsys, monke
     assert lo >= success.MARGIN and hi >= success.MARGIN and phys[0].all() and not phys[1:].any()
     monkeypatch.setitem(cal.THRESHOLDS, "reach", bp + 0.01)
     assert cal.main(["--instances", "3", "--tasks", "reach"]) == 1
+    # --scale: a sensitivity probe under another reward scale, judged at the midpoint rule's threshold
+    frozen = C.POS_SCALE
+    capsys.readouterr()
+    cal.main(["--instances", "3", "--tasks", "reach", "--scale", "POS_SCALE=1.0"])
+    text = capsys.readouterr().out
+    assert "POS_SCALE = 1 (frozen 0.1)" in text and C.POS_SCALE == frozen
+    stay = [line for line in text.splitlines() if line.startswith("| reach | stay |")][0]
+    stay_frozen = score[names.index("stay")].max()
+    assert float(stay.split("|")[6]) > stay_frozen + 0.05  # holding still scores more under a wider kernel
+    for bad in ("POS_SCALE=0", "POS_SCALE=wide", "TORQUE=2"):
+        with pytest.raises(SystemExit, match="--scale " + bad):
+            cal.main(["--instances", "3", "--scale", bad])
 
 
 @pytest.mark.parametrize("name", KUKA + ("kuka", "pointmass"))

@@ -62,10 +62,9 @@ class Registry:
         if isinstance(value, concurrent.futures.Future):
             while not value.done():  # wakes up for Ctrl-C: SIGINT may reach a compiling thread instead
                 concurrent.futures.wait([value], timeout=0.5)
-            try:
-                value = value.result()
-            except BaseException:  # noqa: BLE001  (compiled again below, where the error surfaces)
-                value = None
+            # a failed or cancelled compilation is compiled again below, where the error surfaces (asked,
+            # not caught: a Ctrl-C that lands here must propagate)
+            value = None if value.cancelled() or value.exception() is not None else value.result()
         if value is None:
             if self.progress is not None:
                 with self.progress.compile_step(_name(key)):
