@@ -69,7 +69,7 @@ def figure_groups(results, config: K.CampaignConfig, fig: str, trained=None) -> 
              "lane_seed": np.asarray([ln.seed for ln, _, _ in items]),
              "threshold": float(items[0][1]["threshold"][items[0][2]])}
         if all("explore" in c for _, c, _ in items):
-            g["explore"] = np.stack([c["explore"][j] for _, c, j in items])
+            g["explore"] = np.stack([c["explore"][j] for _, c, j in items]).astype(np.float64)  # stored float32
         out[group] = g
     return out
 
