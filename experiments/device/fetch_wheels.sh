@@ -18,6 +18,6 @@ python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 -
   --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
   --platform manylinux2014_x86_64 --platform manylinux1_x86_64 -d .whl.tmp \
   $pins "glfw>=2" "pyopengl>=3" "websockets>=13" "trimesh>=4"
-python3 experiments/device/slim_wheels.py .whl.tmp
+[ "${SLIM:-1}" = 0 ] || python3 experiments/device/slim_wheels.py .whl.tmp  # SLIM=0: the wheels whole
 rm -rf .whl && mv .whl.tmp .whl
 ls .whl && du -sh .whl
