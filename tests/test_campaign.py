@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -317,7 +316,13 @@ def test_ctrl_c_with_units_side_by_side_frees_them_and_says_how_to_resume(tmp_pa
     at once with its one line, no claim is left, and a rerun finishes the campaign cleanly."""
     cmd, env = _cli(tmp_path)
     env["LEPJAX_PARALLEL_UNITS"] = "2"  # fig3-ppo and fig3-noise train at once
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # A shell's background job (`bash .ci/run &`) ignores SIGINT, and a child inherits an ignored signal
+    # (Python then never installs its handler); a caught one is reset to the default at exec.
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    finally:
+        signal.signal(signal.SIGINT, before)
     deadline = time.time() + 900
     while time.time() < deadline and len(list((tmp_path / "claims").glob("*.json"))) < 2:
         time.sleep(0.2)
@@ -483,23 +488,3 @@ def test_compare_sensitivity_sets_each_pilot_lane_beside_the_same_lane_of_the_ba
               f"{c['curve_normalised'][j][-1]:.3f} |"
         assert row in text, row
 
-
-def test_an_interrupt_that_some_code_swallows_is_still_noted():
-    """SIGINT raises KeyboardInterrupt as before, and also sets the event the campaign's main loop
-    polls: one swallowed where it landed (a finaliser, a broad except) still stops the campaign. The
-    previous handler comes back."""
-    before = signal.getsignal(signal.SIGINT)
-    noted = threading.Event()
-    restore = campaign._note_interrupts(noted)
-    try:
-        assert signal.getsignal(signal.SIGINT) is not before
-        try:
-            signal.raise_signal(signal.SIGINT)
-            time.sleep(0.1)
-            raise AssertionError("SIGINT raised no KeyboardInterrupt")
-        except KeyboardInterrupt:
-            pass  # swallowed
-        assert noted.is_set()
-    finally:
-        restore()
-    assert signal.getsignal(signal.SIGINT) is before

@@ -30,7 +30,6 @@ each), ``failed/<name>.json`` (the last failure), ``campaign.json`` (the configs
 folder exists is done; one whose digest differs from the plan's was made with another config, and
 the campaign refuses to mix them.
 """
-import signal
 import threading
 import time
 import traceback
@@ -129,23 +128,6 @@ def default_parallel_units() -> int:
 SIGNAL_POLL_S = 0.5
 """How often a waiting main thread wakes (ours): Ctrl-C's SIGINT may reach another thread (a compiling
 or training one), and the main thread raises KeyboardInterrupt only once it runs Python again."""
-
-
-def _note_interrupts(event: threading.Event):
-    """Make SIGINT also set ``event`` (the previous handler still runs, raising KeyboardInterrupt), so
-    that an interrupt some code swallows (one raised inside a finaliser is only printed) still stops
-    the campaign at the main loop's next poll. Main thread only, with a Python handler in place (else
-    a no-op). Returns the function that puts the previous handler back."""
-    prev = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(prev):
-        return lambda: None
-
-    def handler(signum, frame):
-        event.set()
-        prev(signum, frame)
-
-    signal.signal(signal.SIGINT, handler)
-    return lambda: signal.signal(signal.SIGINT, prev)
 
 
 def _started(fn, thread: str = None) -> Future:
@@ -311,16 +293,8 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
             say(f"[campaign] {u.name}: done in {rec['wall_s']:.0f} s")
 
     inflight = {}  # unit name -> (unit, claim, Future)
-    interrupted = threading.Event()
-    restore_handler = _note_interrupts(interrupted)
-
-    def check_interrupt():
-        if interrupted.is_set():
-            raise KeyboardInterrupt
-
     try:
         while not (errors and stop_on_error):
-            check_interrupt()
             started = False
             todo = [u for u in wanted if ready(u) and u.name not in failed and u.name not in ran
                     and u.name not in inflight]
@@ -358,13 +332,12 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                     continue
                 break
             wait([f for _, _, f in inflight.values()], timeout=SIGNAL_POLL_S, return_when=FIRST_COMPLETED)
-            check_interrupt()
             for name in [n for n, (_, _, f) in inflight.items() if f.done()]:
                 u, _, fut = inflight.pop(name)
                 finish(u, fut)
         for u, _, fut in inflight.values():  # after a failure: let the others finish
             while not wait([fut], timeout=SIGNAL_POLL_S).done:
-                check_interrupt()
+                pass
             finish(u, fut)
         inflight = {}
     except KeyboardInterrupt:  # units in threads stop at their next chunk (U.Cancelled); free them now
@@ -373,8 +346,6 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
         for _, held, _ in inflight.values():
             held.release()
         raise
-    finally:
-        restore_handler()
     if errors and stop_on_error:
         raise errors[0]
     order = {u.name: i for i, u in enumerate(units)}
