@@ -103,7 +103,8 @@ def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
     and each one trained on a GPU within 15 % of the plan's estimate (train units: their train seconds
     against the estimate without compilation, which a unit compiled ahead does not wait for, and their
     compile seconds within the model's), so the budget a device call gives a worker starts only units
-    that fit (a unit trained elsewhere, e.g. lep2 on a CPU, is not timed)."""
+    that fit (a unit trained elsewhere, e.g. lep2 on a CPU, is not timed, nor one that shared its GPU
+    with another unit, ``records.side_by_side``: the model is for a unit alone)."""
     results_dir = REPO / "experiments" / "results" / "paper"
     root = results_dir / "units"
     by_name = {}  # every unit of the configs that folder records (paper3's plan holds paper's units)
@@ -113,10 +114,12 @@ def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
     on_gpu = [n for n in done if "H100" in records.read_record(root, n)["device"]
               or "H200" in records.read_record(root, n)["device"]]
     assert {"ppo", "lep1", "lep1_ddpg", "noise.0", "lep2_ddpg", "noise.1"} <= set(on_gpu)  # from the GPU runs
+    beside = records.side_by_side({n: records.read_record(root, n) for n in done})
+    assert beside["more_noise.0"] == ["more_noise.1"] and not beside["more_noise.2"]  # H100, 2026-12-22
     for name in done:
         rec = records.read_record(root, name)
         assert name in by_name and rec["digest"] == by_name[name][1].digest, f"{name}: made with another config"
-        if name not in on_gpu:
+        if name not in on_gpu or beside.get(name):
             continue
         cfg, u = by_name[name]
         if rec["kind"] == "lep":  # its LEPs in one program, or (recorded before) one program per h
@@ -211,22 +214,29 @@ def test_replan_recuts_only_the_pools_none_of_whose_units_has_run(tmp_path, caps
 
 def test_paper3_units_fit_the_unit_budget_lillicrap_included():
     """The ``lillicrap`` preset's 400-300 gradient step costs per lane (``costs.GPU_COST``): its pools
-    are cut into units that fit ``UNIT_MINUTES`` as the others are, and the model gives the train chunk
-    measured on the H100 (experiments/results/gpu/gemm_flags_h100_2026-12-22, within 10 %)."""
+    are cut into units that fit ``UNIT_MINUTES`` as the others are, and the model gives the train
+    chunks measured on the H100 at 240 lanes (experiments/results/gpu/gemm_flags_h100_2026-12-22) and
+    at 80 (campaign_h100_2026-12-22_s24), each within 5 %."""
     import json
+    import re
 
     cfg = configs.preset("paper3")
     units = campaign.plan(cfg)
     assert all(u.est_s <= configs.UNIT_MINUTES * 60 for u in units), [(u.name, u.est_s) for u in units]
     lil = [u for u in units if u.name.startswith("lillicrap_noise")]
-    assert len(lil) > 1
-    pool = sum(len(u.lanes) for u in lil)  # the unit the H100 ran held the whole pool (an older cost model)
-    rows = [json.loads(x) for x in (REPO / "experiments/results/gpu/gemm_flags_h100_2026-12-22/lil_cublas.jsonl")
+    assert len(lil) > 1 and sum(len(u.lanes) for u in lil) == 240
+    gpu = REPO / "experiments/results/gpu"
+    rows = [json.loads(x) for x in (gpu / "gemm_flags_h100_2026-12-22/lil_cublas.jsonl")
             .read_text().splitlines() if x.startswith("{")]
-    chunk_s = next(r["seconds"] for r in rows if str(r.get("run", "")).startswith("chunk"))
+    measured = {240: next(r["seconds"] for r in rows if str(r.get("run", "")).startswith("chunk"))}
+    probe = (gpu / "campaign_h100_2026-12-22_s24/lillicrap_noise_probe.txt").read_text()
+    assert "(80 lanes)" in probe
+    measured[80] = float(re.findall(r"([0-9.]+)s/chunk", probe)[-1])  # tqdm's running mean, 7 chunks
     n_chunks = cfg.total_steps // cfg.eval_every
-    est = costs.estimate_s(cfg, "train", "noise", pool, cfg.total_steps, compile_included=False, agent="lillicrap")
-    assert pool == 240 and abs(est / n_chunks - chunk_s) <= 0.10 * chunk_s, (est / n_chunks, chunk_s)
+    for lanes, chunk_s in measured.items():
+        est = costs.estimate_s(cfg, "train", "noise", lanes, cfg.total_steps, compile_included=False,
+                               agent="lillicrap")
+        assert abs(est / n_chunks - chunk_s) <= 0.05 * chunk_s, (lanes, est / n_chunks, chunk_s)
 
 
 def test_status_table_gives_the_estimated_minutes_left_beside_the_total():
@@ -268,3 +278,24 @@ def test_units_alike_in_lanes_and_tasks_lower_to_one_program(tmp_path):
 
     first, second = programs(a), programs(b)
     assert len(first) == 2 and first == second
+
+
+def test_units_side_by_side_are_found_and_counted_once_in_device_time():
+    """``records.side_by_side``: units of one worker whose runs overlap; not units of two workers,
+    nor runs that only touch; ``collect.device_seconds`` counts overlapping runs of a worker once and
+    a row without times by its wall seconds; the cost table says both totals."""
+    from lepjax.experiments import collect
+
+    rec = lambda w, a, b: {"worker": w, "start_unix_s": a, "end_unix_s": b, "wall_s": b - a}  # noqa: E731
+    recs = {"a": rec("w1", 0, 100), "b": rec("w1", 50, 120), "c": rec("w1", 120, 150),
+            "d": rec("w2", 10, 90), "e": {"worker": "w1", "wall_s": 7.0}}
+    assert records.side_by_side(recs) == {"a": ["b"], "b": ["a"], "c": [], "d": []}
+    rows = [{"unit": n, "kind": "train:noise", "lanes": 1, "env_steps_per_lane": 1, "wall_s": r["wall_s"],
+             "compile_s": 0, "train_s": 0, "env_steps_per_s": 1, "est_s": 1, "device_peak_bytes": 0,
+             "device": "gpu", "beside": records.side_by_side(recs).get(n, []),
+             "span": (r.get("worker"), r.get("start_unix_s"), r.get("end_unix_s"))} for n, r in recs.items()]
+    assert collect.device_seconds(rows) == 150 + 80 + 7.0  # w1: 0-150 once; w2: 80; e by its wall
+    table = collect.cost_table(rows)
+    assert "| a | train:noise |" in table and table.rstrip().endswith(
+        f"5 units, {(100 + 70 + 30 + 80 + 7) / 60:.1f} minutes of wall time in all "
+        f"({237 / 60:.1f} device minutes: units side by side counted once)")

@@ -152,15 +152,17 @@ def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = 
 
 def cost_rows(results, config: K.CampaignConfig) -> list:
     """Per finished unit of the plan: lanes, env steps per lane, wall / compile / train seconds,
-    env-steps/s, peak device memory, device and commit (the campaign's cost table)."""
+    env-steps/s, peak device memory, device, commit, and the units it ran beside in one worker
+    (``records.side_by_side``; the campaign's cost table)."""
     from lepjax.experiments import campaign  # noqa: PLC0415
 
     root = _units_root(results)
+    done = [u for u in campaign.plan(config) if records.is_done(root, u.name)]
+    recs = {u.name: records.read_record(root, u.name) for u in done}
+    beside = records.side_by_side(recs)
     rows = []
-    for u in campaign.plan(config):
-        if not records.is_done(root, u.name):
-            continue
-        rec = records.read_record(root, u.name)
+    for u in done:
+        rec = recs[u.name]
         c = rec.get("counts", {})
         t = c.get("timings", {})
         rows.append({"unit": u.name, "kind": f"{u.kind}:{u.program}", "lanes": len(u.lanes),
@@ -168,23 +170,44 @@ def cost_rows(results, config: K.CampaignConfig) -> list:
                      "compile_s": t.get("compile_s"), "train_s": t.get("train_s"),
                      "env_steps_per_s": t.get("env_steps_per_s"), "est_s": u.est_s,
                      "device_peak_bytes": c.get("memory", {}).get("device_peak_bytes"),
-                     "device": rec.get("device"), "git_commit": rec.get("git_commit")})
+                     "device": rec.get("device"), "git_commit": rec.get("git_commit"),
+                     "beside": beside.get(u.name, []), "span": (rec.get("worker"), rec.get("start_unix_s"),
+                                                                rec.get("end_unix_s"))})
     return rows
+
+
+def device_seconds(rows) -> float:
+    """Seconds the units of ``rows`` (``cost_rows``) held their devices: per worker, the union of their
+    runs' spans, so units side by side count once; a row without a span counts its wall seconds."""
+    total, spans = 0.0, {}
+    for r in rows:
+        w, a, b = r.get("span") or (None, None, None)
+        if w is None or a is None or b is None:
+            total += r["wall_s"] or 0
+        else:
+            spans.setdefault(w, []).append((a, b))
+    for ivs in spans.values():
+        end = -float("inf")
+        for a, b in sorted(ivs):
+            total += max(0.0, b - max(a, end))
+            end = max(end, b)
+    return total
 
 
 def cost_table(rows) -> str:
     gib = lambda b: f"{b / 2**30:.1f}" if b else "-"  # noqa: E731
     num = lambda x, f="{:.0f}": f.format(x) if x is not None else "-"  # noqa: E731
     lines = ["| unit | kind | lanes | env steps / lane | wall s | compile s | train s | env-steps/s | est. s | "
-             "peak GiB | device |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "peak GiB | device | beside |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"]
     for r in rows:
         lines.append(f"| {r['unit']} | {r['kind']} | {r['lanes'] or '-'} | {num(r['env_steps_per_lane'])} | "
                      f"{num(r['wall_s'])} | {num(r['compile_s'])} | {num(r['train_s'])} | "
                      f"{num(r['env_steps_per_s'], '{:,.0f}')} | {num(r['est_s'])} | {gib(r['device_peak_bytes'])} | "
-                     f"{r['device']} |")
-    total = sum(r["wall_s"] or 0 for r in rows) / 60
-    return "\n".join(lines) + f"\n\n{len(rows)} units, {total:.1f} minutes of wall time in all\n"
+                     f"{r['device']} | {', '.join(r.get('beside', []))} |")
+    total, held = sum(r["wall_s"] or 0 for r in rows) / 60, device_seconds(rows) / 60
+    shared = f" ({held:.1f} device minutes: units side by side counted once)" if held < total - 0.05 else ""
+    return "\n".join(lines) + f"\n\n{len(rows)} units, {total:.1f} minutes of wall time in all{shared}\n"
 
 
-__all__ = ["figure_dir", "cost_rows", "cost_table", "figure_groups", "finished_train_units", "lanes_of", "lep_summaries",
+__all__ = ["figure_dir", "cost_rows", "cost_table", "device_seconds", "figure_groups", "finished_train_units", "lanes_of", "lep_summaries",
            "plot", "expected_runs", "config_figures", "missing"]

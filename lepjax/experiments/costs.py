@@ -22,10 +22,12 @@ GPU_COST = {
     "grad_s_per_lane": 2.81e-6,
     # the same for the ``lillicrap`` preset's 400-300 networks (64-64 above), whose gradient step is
     # no longer latency-bound: per lane and step ~40 M fp32 FLOP of batch-64 GEMMs and ~19 MB of
-    # optimiser / target traffic, both growing with the lanes. Fitted to paper3 lillicrap_noise, 240
-    # lanes: 38.6 s per train chunk on the H100 with cuBLAS GEMMs (GPU_COMPILER_OPTIONS;
-    # experiments/results/gpu/gemm_flags_h100_2026-12-22; 64.6 s with XLA's untuned Triton GEMMs).
-    "lillicrap_grad_s_per_lane": 1.70e-5,
+    # optimiser / target traffic, both growing with the lanes. Fitted (two points, two unknowns) to
+    # paper3 lillicrap_noise on the H100 with cuBLAS GEMMs (GPU_COMPILER_OPTIONS): 240 lanes, 38.57 s
+    # per train chunk (experiments/results/gpu/gemm_flags_h100_2026-12-22; 64.6 s with XLA's untuned
+    # Triton GEMMs) and 80 lanes, 21.2 s (experiments/results/gpu/campaign_h100_2026-12-22_s24)
+    "lillicrap_grad_s": 7.88e-4,
+    "lillicrap_grad_s_per_lane": 1.495e-5,
     "ppo_grad_s": 5.5e-4,  # one PPO minibatch step (H200 paper ppo, 180 lanes: 284 s trained, its env steps 196 s)
     "lstm_factor": 1.15,  # DDPG + LEP against DDPG per env step (CPU: 12-13 %, bench_train)
     "lep_data_s": 55.0,  # selecting and rolling out a source unit's policies (H200 paper lep1: 54 s)
@@ -70,8 +72,8 @@ def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, 
         updates = steps / (config.ppo_n_steps * E)
         grad = updates * config.ppo_epochs * config.ppo_minibatches * g["ppo_grad_s"]
         return g["ppo_compile_s"] * compile_included + n_env * t_env(n_lanes * E) + grad + evals
-    per_lane = g["lillicrap_grad_s_per_lane" if agent == "lillicrap" else "grad_s_per_lane"]
-    grad = steps / (100 * E) * config.ddpg_train_steps * (g["grad_s"] + n_lanes * per_lane)
+    key = "lillicrap_grad_s" if agent == "lillicrap" else "grad_s"
+    grad = steps / (100 * E) * config.ddpg_train_steps * (g[key] + n_lanes * g[key + "_per_lane"])
     env = n_env * t_env(n_lanes * E) * (g["lstm_factor"] if program == "lep" else 1.0)
     return g["compile_s"] * compile_included + env + grad + evals
 

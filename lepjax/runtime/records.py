@@ -62,6 +62,17 @@ def read_record(root, name: str) -> dict:
     return read_json(d / RECORD, f"unit {name}'s record", fix=f"delete {d} and rerun the campaign to redo the unit")
 
 
+def side_by_side(recs: dict) -> dict:
+    """Per unit name, the other units of ``recs`` (name -> record) that ran at the same time in the same
+    worker process: their [start_unix_s, end_unix_s] overlap. Such units shared their device, so their
+    seconds are not those of a unit alone (two 364-lane units on one H100 took 43 s per chunk each
+    against 21 s alone). Records without both times overlap nothing."""
+    span = {n: (r["worker"], r["start_unix_s"], r["end_unix_s"]) for n, r in recs.items()
+            if r.get("worker") and r.get("start_unix_s") is not None and r.get("end_unix_s") is not None}
+    return {n: sorted(m for m, (w2, a2, b2) in span.items() if m != n and w2 == w and a2 < b and a < b2)
+            for n, (w, a, b) in span.items()}
+
+
 @contextlib.contextmanager
 def unit_dir(root, name: str, record: dict):
     """``with unit_dir(root, name, record) as tmp:`` write the unit's files into ``tmp``; on success
@@ -109,4 +120,4 @@ def clean_unit(root, name: str) -> None:
 
 
 __all__ = ["clean_unit", "BadFile", "read_json", "load_npz", "write_json", "is_done", "read_record", "unit_dir",
-           "clean_stale", "RECORD"]
+           "clean_stale", "side_by_side", "RECORD"]
