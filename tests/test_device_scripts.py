@@ -84,26 +84,28 @@ def test_start_collect_unpack_complete_the_campaign_here(tmp_path):
 def test_measure_window_returns_its_files_and_keeps_the_cache_of_its_compile(tmp_path):
     """measure_window.sh (a window too short for a unit), step 1 left out, on the tiny campaign's noise
     unit: the compile-flag rows and kernel counts come back in at most the 8 files a call returns, and
-    the no-autotuning compile fills the kept cache that `campaign.sh cache` carries to the next machine."""
+    the compile with the shipped GPU options fills the kept cache that `campaign.sh cache` carries to
+    the next machine."""
     out, keep = tmp_path / "out", tmp_path / "keep"
     out.mkdir()
     env = dict(os.environ, OUT=str(out), LEPJAX_CACHE_DIR=str(keep), PRESET="tiny", BATCHES="", CASES="ddpg:1:2:11",
-               CALL_LIMIT_S="600", DEFAULT_LIMIT_S="1", RUN_CHUNKS="1", PAIR_CHUNKS="1",
+               CALL_LIMIT_S="600", RUN_CHUNKS="1", PAIR_CHUNKS="1",
                PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     proc = subprocess.run(["bash", str(DEVICE / "measure_window.sh"), "noise"], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     names = sorted(p.name for p in out.iterdir())
     assert len(names) <= 8 and not [n for n in names if n.endswith(".err.tail")], names
-    assert {"autotune0.jsonl", "whilecmd.jsonl", "err_tails.log", "kernels.json", "kernels.log"} <= set(names), names
-    rows = [json.loads(line) for line in (out / "autotune0.jsonl").read_text().splitlines() if line.startswith("{")]
+    assert "default.jsonl" not in names, names  # XLA's defaults: left out unless DEFAULT_LIMIT_S is given
+    assert {"shipped.jsonl", "whilecmd.jsonl", "err_tails.log", "kernels.json", "kernels.log"} <= set(names), names
+    rows = [json.loads(line) for line in (out / "shipped.jsonl").read_text().splitlines() if line.startswith("{")]
     programs = {r["program"] for r in rows if "program" in r}
     assert "init" in programs and any("chunk" in p for p in programs), rows  # compiled ...
     assert any(r.get("run", "").startswith("chunk 1 of") for r in rows), rows  # ... and a train chunk run,
     pair = [r for r in rows if r.get("run") == "pair of 1 chunks each"]  # then two at once
     assert len(pair) == 1 and pair[0]["pair_ratio"] > 0, rows
     assert "ddpg:1:2:11" in json.loads((out / "kernels.json").read_text())["kernels"]
-    assert any(keep.glob("jit_*")), "the no-autotuning compile left nothing in the kept cache"
+    assert any(keep.glob("jit_*")), "the shipped compile left nothing in the kept cache"
 
 
 def test_slim_wheels_drops_the_viewer_and_test_data_and_their_record_lines(tmp_path):
