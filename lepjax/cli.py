@@ -272,8 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("fig", help="fig1, fig3, fig4, fig5, fig6, fig7 or all")
     p.add_argument("--out", default="runs/quick", help="the --out folder of the lepjax reproduce run (or a "
                    "campaign's results folder, e.g. experiments/results/paper)")
-    p.add_argument("--partial", action="store_true", help="also draw figures with runs still to train (their "
-                   "tables and titles say PARTIAL)")
+    p.add_argument("--partial", action="store_true", help="also draw figures with runs still to train, with the "
+                   "methods whose runs are all trained (their tables and titles say PARTIAL and name the others)")
 
     q = command("results", "RESULTS.md: the paper's claims beside ours, from a reproduce run's stored data")
     q.add_argument("--out", default="runs/quick", help="the --out folder of lepjax reproduce")

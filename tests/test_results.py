@@ -115,13 +115,15 @@ def test_paper3_lines_table_only_its_own_units_and_count_the_shared_ones():
         for i, ln in enumerate(u.lanes):
             runs.setdefault((ln.fig, ln.task, ln.group), []).append((curves["solved"][i], curves["final_normalised"][i]))
     assert runs, f"{root} holds committed paper3 units"
-    got = [x for x in lines if x.startswith("| fig") and not x.startswith("| fig | task")]
+    got = [x for x in lines if x.startswith("| fig") and not x.startswith("| fig |")]
     assert len(got) == len(runs)
     for (fig, task, group), r in runs.items():
         row = next(x for x in got if x.startswith(f"| {fig} | {task} | {group} |"))
         n, k = len(r), int(sum(x[0] for x in r))
         assert row.endswith(f"| {n} | {k} ({k / n:.0%}) | {np.mean([x[1] for x in r]):.3f} |"), row
-    assert not any(x.startswith("### ") for x in lines)  # pilots and figures are paper's lines
+    assert not any(x.startswith("### Pilots") for x in lines)  # pilots are paper's lines; its figures its own:
+    fig_rows = [x for x in lines if x.startswith("| [fig")]
+    assert all(f"({root}/{campaign.config_key(p3)}/fig" in x for x in fig_rows), fig_rows
 
 
 def test_campaign_lines_give_each_drawn_figure_its_row_and_a_partial_one_no_verdict(tmp_path):
@@ -178,3 +180,70 @@ def test_a_figure_the_campaign_drew_from_all_its_runs_replaces_the_small_runs_ro
     heads = [x for x in text.splitlines() if x.startswith("## The ")]  # paper3's progress after paper's
     assert heads[:2] == [f"## The paper-scale campaign so far (`{root}`, preset `paper`)",
                          f"## The `paper3` campaign so far (`{root}`, the same folder)"]
+
+
+def test_a_partial_figure_keeps_only_the_methods_whose_runs_are_all_trained():
+    """``collect.complete_methods`` on paper3's fig 3: a method with one run short is left out, the LEP
+    h groups count as one method (one h short drops every h: the best h is chosen among them), a
+    Lillicrap method apart from the Baselines one, and a method with no run at all is named too."""
+    import collections
+
+    import numpy as np
+
+    from lepjax.experiments import collect, configs
+    from lepjax.experiments import lanes as LN
+
+    cfg = configs.preset("paper3")
+    want = collections.Counter(ln.group for ln in LN.figure_lanes(cfg) if ln.fig == "fig3")
+    groups = {g: {"curve": np.zeros((n, 3))} for g, n in want.items()}
+    kept, left = collect.complete_methods(cfg, "fig3", groups)
+    assert kept == groups and left == []
+    groups["ddpg_pink"] = {"curve": np.zeros((want["ddpg_pink"] - 1, 3))}
+    groups["lep_h50"] = {"curve": np.zeros((want["lep_h50"] - 1, 3))}
+    del groups["ddpg_param_noise"]
+    kept, left = collect.complete_methods(cfg, "fig3", groups)
+    assert left == ["ddpg_param_noise", "ddpg_pink", "lep"]
+    assert sorted(kept) == sorted(g for g in want if g not in ("ddpg_pink", "ddpg_param_noise")
+                                  and not g.startswith("lep_h"))
+    assert "lillicrap_lep_h25" in kept and "lillicrap_ddpg_ou" in kept
+    assert collect.complete_methods(cfg, "fig7", {})[1] == sorted(  # fig 7: fig 6's lanes
+        {collect._family(ln.group) for ln in LN.figure_lanes(cfg) if ln.fig == "fig6"})
+
+
+def test_the_beyond_table_reads_paper3s_figures_and_says_where_one_is_partial(tmp_path):
+    """RESULTS.md's beyond-the-paper table takes its rows from the figures of ``paper3`` (drawn in its
+    own folder beside ``paper``'s), names that preset and, for a partial figure, its runs; where neither
+    LEP nor the family solved, the verdict says so and gives the final-return comparison."""
+    import json
+    import shutil
+
+    from lepjax.experiments import campaign, collect
+
+    root, quick = tmp_path / "paper", tmp_path / "quick"
+    shutil.copytree(results.PAPER_CAMPAIGN, root, ignore=shutil.ignore_patterns("fig[0-9]"))
+    small = {"DDPG Gaussian sigma=0.2": _row(0.0, math.inf, 102_400), "PPO": _row(0.5, 51_200, 80_000)}
+    (quick / "fig3").mkdir(parents=True)
+    (quick / "fig3" / "fig3_stats.json").write_text(json.dumps(small))
+    (quick / "fig3" / "config.json").write_text(json.dumps({"config": {"preset": "quick"}, "runs": 2, "expected_runs": 2}))
+    p3 = campaign.resolve_config(root, "paper3")
+    lep = _row(0.8, 500_000, 600_000, speedup=(1.1, 0.9, 1.3), vs="DDPG Gaussian sigma=0.5")
+    lep["beyond"] = {"DDPG pink sigma=0.5": {"speedup_rmst": _ci(0.87, 0.78, 0.97), "prob_improvement_final": _ci(0.3, 0.1, 0.5)}}
+    lep4 = _row(0.0, math.inf, 1_024_000, speedup=(1.0, 1.0, 1.0), vs="DDPG Gaussian sigma=0.5")
+    lep4["beyond"] = {"DDPG gSDE sigma=0.1": {"speedup_rmst": _ci(1.0, 1.0, 1.0), "prob_improvement_final": _ci(0.96, 0.89, 1.0)}}
+    for fig, stats, runs in (("fig3", {"DDPG + LEP h10": lep, "DDPG pink sigma=0.5": _row(0.9, 400_000, 500_000)}, 450),
+                             ("fig4", {"DDPG + LEP h25": lep4, "DDPG gSDE sigma=0.1": _row(0.0, math.inf, 1_024_000)}, 576)):
+        d = collect.figure_dir(root, p3, fig)
+        assert d.parent.name != "paper", d  # paper3's own folder, not paper's
+        d.mkdir(parents=True)
+        (d / f"{fig}_stats.json").write_text(json.dumps(stats))
+        (d / "config.json").write_text(json.dumps({"config": {"preset": "paper3"}, "runs": runs, "expected_runs": 576,
+                                                   "methods_left_out": ["ddpg_param_noise"] if runs < 576 else []}))
+    text = results.write_results(quick, tmp_path / "RESULTS.md", campaign=root)
+    rows = [x for x in text.splitlines() if x.startswith("| fig3 (paper3") or x.startswith("| fig4 (paper3")]
+    assert rows == [
+        "| fig3 (paper3, partial: 450 of 576 runs) | DDPG + LEP h10 | DDPG pink sigma=0.5 | 0.87 [0.78, 0.97] | "
+        "0.30 [0.10, 0.50] | LEP slower |",
+        "| fig4 (paper3) | DDPG + LEP h25 | DDPG gSDE sigma=0.1 | 1.00 [1.00, 1.00] | 0.96 [0.89, 1.00] | "
+        "inconclusive (neither reached the threshold), final return higher: P(LEP > DDPG) 0.96 [0.89, 1.00] |"], rows
+    drawn = [x for x in text.splitlines() if x.startswith(f"| [fig3]({collect.figure_dir(root, p3, 'fig3')}")]
+    assert len(drawn) == 1 and "PARTIAL (450 of 576 runs; left out until all their runs are trained: ddpg_param_noise)" in drawn[0]

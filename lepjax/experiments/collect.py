@@ -10,6 +10,7 @@ A figure's *groups* are its lanes grouped by method family (``Lane.group``: ddpg
 curve points, 4, act: the exploration statistics of ``lepjax.agents.ddpg.EXPLORE_STATS``, summed
 per curve period). ``lepjax.experiments.report`` turns them into the statistics.
 """
+import re
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +94,25 @@ def expected_runs(config: K.CampaignConfig, fig: str) -> int:
     return sum(ln.fig == src for ln in LN.figure_lanes(config))
 
 
+def _family(group: str) -> str:
+    """The method a figure-table group belongs to: its LEP h groups are one method (the best h is
+    chosen among them, ``report.choices``), every other group its own."""
+    return re.sub(r"lep_h\d+$", "lep", group)
+
+
+def complete_methods(config: K.CampaignConfig, fig: str, groups: dict) -> tuple:
+    """(the groups of ``fig``'s methods whose runs are all trained, sorted names of the methods left
+    out): a partial figure compares only complete methods, so its statistics (and each method's best
+    setting) are what the whole figure gives them."""
+    src = "fig6" if fig == "fig7" else fig
+    want = {}
+    for ln in LN.figure_lanes(config):
+        if ln.fig == src:
+            want[ln.group] = want.get(ln.group, 0) + 1
+    short = {_family(g) for g, n in want.items() if len(groups.get(g, {}).get("curve", ())) < n}
+    return {g: v for g, v in groups.items() if _family(g) not in short}, sorted(short)
+
+
 def missing(results, config: K.CampaignConfig, figs=None, trained=None) -> dict:
     """{fig: (runs trained, runs expected, names of the units with its lanes still to finish)} of the
     figures of ``config`` (or ``figs``) that are not all trained."""
@@ -126,7 +146,8 @@ def figure_dir(results, config: K.CampaignConfig, fig: str) -> Path:
 def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = False) -> dict:
     """Figure, table and statistics of every figure of ``config`` (or ``figs``) whose lanes are all
     trained, into ``<results>/<fig>/``; returns {fig: statistics}. ``allow_partial``: also figures
-    with some lanes still untrained (marked as such in the table)."""
+    with some lanes still untrained, with the methods whose runs are all trained (``complete_methods``;
+    the table names the others)."""
     from lepjax.experiments import pilots, report  # noqa: PLC0415
 
     figs = figs or config_figures(config)
@@ -139,14 +160,20 @@ def plot(results, config: K.CampaignConfig, figs=None, *, allow_partial: bool = 
         want = expected_runs(config, fig)
         if not groups or (n < want and not allow_partial):
             continue
+        left_out = []
+        if n < want:  # partial: only the methods whose runs are all trained
+            groups, left_out = complete_methods(config, fig, groups)
+            if not groups:
+                continue
         d = figure_dir(results, config, fig)
         d.mkdir(parents=True, exist_ok=True)
         from_pilots = sum(u.name.startswith(pilots.PREFIX) for _, u, _, _ in lanes_of(trained, fig))
         meta = {"fig": fig, "preset": config.preset, "task": K.FIG_TASK[fig], "runs": n, "expected_runs": want,
-                "runs_from_pilots": from_pilots, "config": config.to_dict()}
+                "runs_from_pilots": from_pilots, "methods_left_out": left_out, "config": config.to_dict()}
         records.write_json(d / "config.json", meta)
         out[fig] = report.report(d, fig, groups, preset=config.preset, task=K.FIG_TASK[fig],
-                                 lep=leps.get(K.FIG_LEP[fig]), partial=n < want, pilot_runs=from_pilots)
+                                 lep=leps.get(K.FIG_LEP[fig]), partial=n < want, pilot_runs=from_pilots,
+                                 left_out=left_out)
     return out
 
 
@@ -209,5 +236,5 @@ def cost_table(rows) -> str:
     return "\n".join(lines) + f"\n\n{len(rows)} units, {total:.1f} minutes of wall time in all{shared}\n"
 
 
-__all__ = ["figure_dir", "cost_rows", "cost_table", "device_seconds", "figure_groups", "finished_train_units", "lanes_of", "lep_summaries",
+__all__ = ["figure_dir", "cost_rows", "cost_table", "device_seconds", "figure_groups", "complete_methods", "finished_train_units", "lanes_of", "lep_summaries",
            "plot", "expected_runs", "config_figures", "missing"]

@@ -240,9 +240,10 @@ def figure_title(fig: str, task: str, preset: str, meths: dict) -> str:
 
 
 def report(run_dir, fig: str, groups: dict, *, seed: int = 0, preset: str = None, task: str = None, lep: dict = None,
-           partial: bool = False, zero_action: float = None, pilot_runs: int = 0) -> dict:
+           partial: bool = False, zero_action: float = None, pilot_runs: int = 0, left_out=()) -> dict:
     """Write ``<fig>_table.md``, ``<fig>_stats.json`` and ``<fig>.png`` into ``run_dir``. ``lep``: the
     LEP unit's record counts (held-out NLL per h and source); ``partial``: some lanes are missing;
+    ``left_out``: the methods (group names) not shown until all their runs are trained;
     ``pilot_runs``: how many runs come from pilots (``lepjax.experiments.pilots``), said in the table;
     ``zero_action``: the reference line's value (default: ``zero_action_return`` of ``task``, cached)."""
     from lepjax.experiments.zero_action import zero_action_return
@@ -259,6 +260,7 @@ def report(run_dir, fig: str, groups: dict, *, seed: int = 0, preset: str = None
     for label, r in expl.items():
         rows[label]["exploration"] = r
     head = (f"{fig}: task {task}, preset {preset}" + (" (PARTIAL: some runs are not trained yet)" if partial else "")
+            + (f"; methods left out until all their runs are trained: {', '.join(left_out)}" if left_out else "")
             + (f"; {pilot_runs} of the runs trained as pilots (experiments/pilot_lanes.py)" if pilot_runs else ""))
     atomic_write_text(run_dir / f"{fig}_table.md", head + "\n\n" + table(rows, thr) + exploration_table(expl, lep))
     zero = zero_action_return(task) if zero_action is None else float(zero_action)

@@ -127,17 +127,38 @@ def _versus(c: dict) -> str:
     return "LEP faster" if sp["lo"] > 1.0 else "LEP slower" if sp["hi"] < 1.0 else "inconclusive"
 
 
-def beyond_rows(out_root) -> list:
-    """Beyond the paper: per figure, LEP against each exploration family the paper did not try (pink
-    noise, parameter noise, gSDE), and the Lillicrap-preset row (its LEP against its OU)."""
+def _fig_dir(out_root, fig: str, config=None) -> Path:
+    """Where ``fig`` is drawn under ``out_root``: ``<out_root>/<fig>``, or, for a campaign ``config``,
+    that config's folder there (``collect.figure_dir``: ``paper3`` beside ``paper``)."""
     from lepjax import experiments
+    from lepjax.experiments import collect  # noqa: PLC0415
 
+    return experiments.run_dir(fig, out_root) if config is None else collect.figure_dir(out_root, config, fig)
+
+
+def _partial_note(d: Path) -> str:
+    """", partial: N of M runs" for a figure drawn with ``lepjax plot --partial``, else ""."""
+    if not (d / "config.json").exists():
+        return ""
+    cfg = read_json(d / "config.json", "figure config", "rerun lepjax plot with its --out (it rewrites {path})")
+    runs, want = cfg.get("runs"), cfg.get("expected_runs")
+    n = lambda x: f"{x:,}".replace(",", " ")  # noqa: E731
+    return f", partial: {n(runs)} of {n(want)} runs" if runs is not None and want and runs < want else ""
+
+
+def beyond_rows(out_root, config=None) -> list:
+    """Beyond the paper: per figure, LEP against each exploration family the paper did not try (pink
+    noise, parameter noise, gSDE), and the Lillicrap-preset row (its LEP against its OU). ``config``:
+    read the figures of that campaign config (``_fig_dir``); "fig" then names its preset, and whether the
+    figure is partial (drawn with the methods whose runs are all trained, ``collect.complete_methods``)."""
     out = []
     for fig in ("fig3", "fig4", "fig5", "fig6"):
-        path = experiments.run_dir(fig, out_root) / f"{fig}_stats.json"
+        d = _fig_dir(out_root, fig, config)
+        path = d / f"{fig}_stats.json"
         if not path.exists():
             continue
         stats = read_json(path, f"{fig} statistics", f"rerun lepjax plot {fig} --out {out_root} (it rewrites {{path}})")
+        label = fig if config is None else f"{fig} ({config.preset}{_partial_note(d)})"
         for lep, r in stats.items():
             if not lep.startswith("DDPG + LEP"):
                 continue
@@ -145,8 +166,11 @@ def beyond_rows(out_root) -> list:
             if lep.endswith("(lillicrap)") and "speedup_rmst" in r:
                 against.append((r["vs"], {k: r[k] for k in ("speedup_rmst", "prob_improvement_final")}))
             for other, c in against:
-                out.append({"fig": fig, "lep": lep, "other": other, "speedup": _ci(c["speedup_rmst"]),
-                            "poi": _ci(c["prob_improvement_final"]), "verdict": _versus(c)})
+                neither = r.get("fraction_solved") == 0 == stats.get(other, {}).get("fraction_solved")
+                verdict = (f"inconclusive (neither reached the threshold), final return "
+                           f"{_final_versus(c['prob_improvement_final'])}" if neither else _versus(c))
+                out.append({"fig": label, "lep": lep, "other": other, "speedup": _ci(c["speedup_rmst"]),
+                            "poi": _ci(c["prob_improvement_final"]), "verdict": verdict})
     return out
 
 
@@ -195,7 +219,8 @@ def campaign_lines(results, preset: str = "paper", shown=None) -> list:
         lines = ["", f"## The `{preset}` campaign so far (`{results}`, the same folder)", "",
                  f"{done} of {len(states)} units done, {len(states) - len(own)} of them shared with `{shown.preset}` "
                  f"(above); about {left:.0f} estimated H100 minutes left (`lepjax campaign status {results} "
-                 f"--preset {preset}`). Its figures are drawn once all its runs are trained.", ""]
+                 f"--preset {preset}`). Its figures are drawn once all its runs are trained; before, `lepjax plot all "
+                 f"--out {results} --partial` draws them with the methods whose runs are all trained.", ""]
     lines += ["| unit | state | device | wall s |", "|---|---|---|---:|"]
     lines += [f"| {r['name']} | {r['state']} | {r.get('device', '') or ''} | "
               f"{'' if r.get('wall_s') is None else round(r['wall_s'])} |" for r in own]
@@ -218,14 +243,12 @@ def campaign_lines(results, preset: str = "paper", shown=None) -> list:
             solved = sum(r[0] for r in runs)
             lines.append(f"| {fig} | {task} | {group} | {len(runs)} | {solved} ({solved / len(runs):.0%}) | "
                          f"{np.mean([r[1] for r in runs]):.3f} |")
-    if shown is not None:
-        return lines
     from lepjax.experiments import pilots  # noqa: PLC0415
 
-    if pilots.finished(results, config):
+    if shown is None and pilots.finished(results, config):
         body = pilots.table(results, config).splitlines()[1:]  # its own title off
         lines += ["", f"### Pilots (`{pilots.root(results).parent}`)", *body]
-    drawn = [r for r in rows(results, allow_empty=True) if r["ours"] != NOT_RUN]
+    drawn = [r for r in rows(results, allow_empty=True, config=config) if r["ours"] != NOT_RUN]
     if drawn:
         lines += ["", f"### Figures drawn so far (`lepjax plot FIG --out {results}`, `--partial` before all runs are "
                   "trained)", "", "| fig | ours | verdict |", "|---|---|---|"]
@@ -234,6 +257,17 @@ def campaign_lines(results, preset: str = "paper", shown=None) -> list:
 
 
 STRONGER = ("paper3",)
+
+
+def stronger_configs(campaign) -> list:
+    """The configs of the ``STRONGER`` presets a campaign folder records beside ``paper`` (as recorded,
+    with their --set), reported after it; [] without ``paper``."""
+    from lepjax.experiments.campaign_plan import recorded_configs, resolve_config  # noqa: PLC0415
+
+    if not (Path(campaign) / "campaign.json").exists():
+        return []
+    recorded = {c.preset for c in recorded_configs(campaign)}
+    return [resolve_config(campaign, p) for p in STRONGER if p in recorded and "paper" in recorded]
 """Presets a paper-scale results folder may hold beside ``paper``, reported after it (``write_results``)."""
 
 
@@ -243,15 +277,16 @@ def _check_out(out_root) -> None:
                         "(e.g. runs/quick)")
 
 
-def rows(out_root, allow_empty: bool = False) -> list:
-    """One row per figure from the stored data under ``out_root``; UserError if it is not a folder or
-    (unless ``allow_empty``) holds no figure's results."""
+def rows(out_root, allow_empty: bool = False, config=None) -> list:
+    """One row per figure from the stored data under ``out_root`` (``config``: that campaign config's
+    figures there, ``_fig_dir``); UserError if it is not a folder or (unless ``allow_empty``) holds no
+    figure's results."""
     from lepjax import experiments
 
     _check_out(out_root)
     out = []
     for fig in experiments.FIGURES:
-        d = experiments.run_dir(fig, out_root)
+        d = _fig_dir(out_root, fig, config) if fig != "fig1" else experiments.run_dir(fig, out_root)
         preset, cfg = "?", {}
         if (d / "config.json").exists():
             cfg = read_json(d / "config.json", f"{fig} config", f"rerun lepjax reproduce {fig} --out {out_root} "
@@ -269,7 +304,9 @@ def rows(out_root, allow_empty: bool = False) -> list:
                                                          f"rerun lepjax plot {fig} --out {out_root} (it rewrites {{path}})"))
                 runs, want = cfg.get("runs"), cfg.get("expected_runs")
                 if runs is not None and want is not None and runs < want:  # drawn with `lepjax plot --partial`
-                    ours, verdict = f"PARTIAL ({runs} of {want} runs): {ours}", PARTIAL_VERDICT
+                    out_ = cfg.get("methods_left_out")
+                    left = f"; left out until all their runs are trained: {', '.join(out_)}" if out_ else ""
+                    ours, verdict = f"PARTIAL ({runs} of {want} runs{left}): {ours}", PARTIAL_VERDICT
         out.append({"fig": fig, "claim": CLAIMS[fig], "ours": ours, "verdict": verdict, "preset": preset,
                     "figure": str(d / f"{fig}.png")})
     if not allow_empty and all(r["ours"] == NOT_RUN for r in out):
@@ -347,11 +384,15 @@ def write_results(out_root, path=None, force: bool = False, campaign=None) -> st
     for r in table:
         ours = r["ours"] if r["ours"] == NOT_RUN else f"[figure]({r['figure']}): {r['ours']}"
         lines.append(f"| {r['fig']} | {r['claim']} | {r['preset']} | {ours} | {r['verdict']} |")
+    stronger = [] if campaign is None else stronger_configs(campaign)
     extra = beyond_rows(out_root) + ([] if campaign is None else beyond_rows(campaign))
+    extra += [r for cfg in stronger for r in beyond_rows(campaign, config=cfg)]
     if extra:
         lines += ["", "## Beyond the paper: does LEP beat pink noise, parameter noise and gSDE?", "",
                   "RMST speed-up of LEP over each (> 1: LEP reaches the threshold sooner) and P(LEP > it) of the "
-                  "final return, 95 % cluster-bootstrap CIs over instances; verdict by the speed-up CI against 1.", "",
+                  "final return, 95 % cluster-bootstrap CIs over instances; verdict by the speed-up CI against 1. "
+                  "A partial figure compares only methods whose runs are all trained, so its rows are final for "
+                  "them; its other methods come when their units have run.", "",
                   "| fig | LEP | against | speed-up [CI] | P(LEP better final) [CI] | verdict |", "|---|---|---|---|---|---|"]
         lines += [f"| {r['fig']} | {r['lep']} | {r['other']} | {r['speedup']} | {r['poi']} | {r['verdict']} |"
                   for r in extra]
@@ -362,13 +403,10 @@ def write_results(out_root, path=None, force: bool = False, campaign=None) -> st
                   "The paper-scale rows come from `lepjax campaign run experiments/results/paper --preset paper` (a GPU), then this command."]
     if campaign is not None and Path(campaign).resolve() != Path(out_root).resolve():
         lines += campaign_lines(campaign)
-        from lepjax.experiments.campaign_plan import recorded_configs, resolve_config  # noqa: PLC0415
+        from lepjax.experiments.campaign_plan import resolve_config  # noqa: PLC0415
 
-        if (Path(campaign) / "campaign.json").exists():
-            recorded = {c.preset for c in recorded_configs(campaign)}
-            paper = resolve_config(campaign, "paper") if "paper" in recorded else None
-            for preset in (p for p in STRONGER if p in recorded and paper is not None):
-                lines += campaign_lines(campaign, preset, shown=paper)
+        for cfg in stronger:
+            lines += campaign_lines(campaign, cfg.preset, shown=resolve_config(campaign, "paper"))
     if campaign is not None:
         lines += diagnosis_lines(campaign)
     text = "\n".join(lines) + "\n"
