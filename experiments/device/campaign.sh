@@ -15,8 +15,9 @@
 # finished units until CALL_S seconds have passed or the worker has exited, then print its log's tail
 # and the campaign status.
 #
-# The device machine's compilation cache does not outlive it, and a paper unit's DDPG program takes ~6 min
-# to compile cold there (BENCHMARKS.md "The campaign"): `cache`, the last call on a warm machine, packs the
+# The device machine's compilation cache does not outlive it, and a paper unit's DDPG program takes about
+# 1-1.7 min to compile cold there with the shipped GPU options (BENCHMARKS.md "The campaign"; 6 min with
+# XLA's defaults): `cache`, the last call on a warm machine, packs the
 # cache as $OUT/gpu_cache.tgz.partNN (15 MiB each), to be kept here in .gpu_cache/ (ignored) and carried
 # with the next session's start (carry=[".whl", ".gpu_cache"]; 64 MiB in all), which restores it.
 #
