@@ -257,6 +257,7 @@ def campaign_lines(results, preset: str = "paper", shown=None) -> list:
 
 
 STRONGER = ("paper3",)
+"""Presets a paper-scale results folder may hold beside ``paper``, reported after it (``write_results``)."""
 
 
 def stronger_configs(campaign) -> list:
@@ -268,7 +269,6 @@ def stronger_configs(campaign) -> list:
         return []
     recorded = {c.preset for c in recorded_configs(campaign)}
     return [resolve_config(campaign, p) for p in STRONGER if p in recorded and "paper" in recorded]
-"""Presets a paper-scale results folder may hold beside ``paper``, reported after it (``write_results``)."""
 
 
 def _check_out(out_root) -> None:
