@@ -316,8 +316,9 @@ def test_beside_a_unit_in_flight_a_unit_starts_only_if_both_fit_the_budget_one_a
 
 def test_the_gpu_path_trains_two_units_side_by_side_within_a_budget(tmp_path, monkeypatch):
     """On a GPU (here the backend's name only) units side by side are not serial: each compiles on its
-    own and trains in its own thread (``LEPJAX_PARALLEL_UNITS=2``, as docs/campaign.md's next window
-    runs them), and with a budget that fits the pair the campaign runs to the end."""
+    own and trains in its own thread (``LEPJAX_PARALLEL_UNITS=2``; on one H100 a pair trained at half
+    speed each, docs/campaign.md, but the path must stay sound), and with a budget that fits the pair
+    the campaign runs to the end."""
     monkeypatch.setattr(campaign.jax, "default_backend", lambda: "gpu")
     out = campaign.run(tmp_path, TINY3, parallel=2, budget_s=10_000, verbose=False)
     assert out["done"] and not out["failed"] and out["parallel"] == 2
