@@ -114,3 +114,38 @@ def test_compiler_options_per_backend_leave_a_flag_xla_flags_sets_to_it():
     x = jnp.arange(9.0).reshape(3, 3)
     out = f.lower(x).compile(compiler_options=GPU_COMPILER_OPTIONS)(x)
     np.testing.assert_array_equal(np.asarray(out), np.asarray(x @ x))
+
+
+def test_compiled_says_ready_only_once_a_program_has_compiled_and_not_if_it_failed():
+    """``Registry.compiled``: unknown and still-compiling keys are not ready, a compiled one is, one
+    whose compilation failed is not; the campaign's budget then holds a unit compiled ahead to its
+    estimate less its compilation (``campaign.budget_estimate_s``), and any other unit to all of it."""
+    import concurrent.futures
+
+    from lepjax.experiments import campaign, configs, costs
+    from lepjax.experiments import units as U
+
+    reg, gate = Registry(workers=2), threading.Event()
+    assert not reg.compiled("a")
+    reg.precompile([("a", _lower(2.0, gate))])
+    assert reg.has("a") and not reg.compiled("a")  # tracing until the gate opens
+    gate.set()
+    reg.get("a", _lower(2.0))
+    assert reg.compiled("a")
+
+    def broken():
+        raise RuntimeError("no such program")
+    reg.precompile([("bad", broken)])
+    fut = reg._programs["bad"]
+    concurrent.futures.wait([fut], timeout=60)
+    assert fut.done() and not reg.compiled("bad")
+
+    unit = next(u for u in campaign.plan(configs.preset("paper3")) if u.name == "param_noise.1")
+    assert campaign.budget_estimate_s(unit, reg) == unit.est_s
+    init_key, chunk_key = U.program_keys(unit)
+    reg.precompile([(init_key, _lower(6.0))])
+    reg.get(init_key, _lower(6.0))
+    assert campaign.budget_estimate_s(unit, reg) == unit.est_s  # its chunk still to compile
+    reg.precompile([(chunk_key, _lower(7.0))])
+    reg.get(chunk_key, _lower(7.0))
+    assert campaign.budget_estimate_s(unit, reg) == unit.est_s - costs.compile_s("param_noise") == unit.est_s - 60

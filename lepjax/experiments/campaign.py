@@ -42,6 +42,7 @@ import jax
 
 from lepjax import validation as V
 from lepjax.experiments import configs as K
+from lepjax.experiments import costs
 from lepjax.experiments import units as U
 from lepjax.experiments.campaign_plan import (config_key, config_from_dict, frozen, note_config, plan,
                                               recorded_configs, resolve_config)
@@ -178,6 +179,14 @@ def _started(fn, thread: str = None) -> Future:
     else:
         threading.Thread(target=call, name=thread, daemon=True).start()
     return fut
+
+
+def budget_estimate_s(unit, registry: Registry) -> float:
+    """The estimate a budget holds ``unit`` to: its plan estimate, less its compilation
+    (``costs.compile_s``) when its programs are compiled already (ahead, while another unit trained)."""
+    if unit.kind == "train" and all(registry.compiled(k) for k in U.program_keys(unit)):
+        return unit.est_s - costs.compile_s(unit.program)
+    return unit.est_s
 
 
 def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: str = None, only=None,
@@ -333,8 +342,8 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
                     and u.name not in inflight]
             while todo and len(inflight) < parallel and (max_units is None or len(ran) + len(inflight) < max_units):
                 # beside units in flight a unit must fit as though they all ran one after another
-                # (a GPU may serialise them: their estimates are for a unit alone)
-                fits = [x for x in todo if left() is None or x.est_s * (len(inflight) + 1) <= left()]
+                # (a GPU serialises them: their estimates are for a unit alone)
+                fits = [x for x in todo if left() is None or budget_estimate_s(x, registry) * (len(inflight) + 1) <= left()]
                 skipped += [x.name for x in todo if x not in fits]
                 if not fits:
                     break
@@ -391,4 +400,4 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
 
 
 
-__all__ = ["resolve_config", "frozen", "recorded_configs", "config_key", "config_from_dict", "note_config", "folders", "plan", "status", "status_table", "replan", "run", "check_folder", "default_parallel_units"]
+__all__ = ["resolve_config", "frozen", "recorded_configs", "config_key", "config_from_dict", "note_config", "folders", "plan", "status", "status_table", "replan", "budget_estimate_s", "run", "check_folder", "default_parallel_units"]

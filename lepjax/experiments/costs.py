@@ -71,11 +71,17 @@ def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, 
     if program == "ppo":
         updates = steps / (config.ppo_n_steps * E)
         grad = updates * config.ppo_epochs * config.ppo_minibatches * g["ppo_grad_s"]
-        return g["ppo_compile_s"] * compile_included + n_env * t_env(n_lanes * E) + grad + evals
+        return compile_s(program) * compile_included + n_env * t_env(n_lanes * E) + grad + evals
     key = "lillicrap_grad_s" if agent == "lillicrap" else "grad_s"
     grad = steps / (100 * E) * config.ddpg_train_steps * (g[key] + n_lanes * g[key + "_per_lane"])
     env = n_env * t_env(n_lanes * E) * (g["lstm_factor"] if program == "lep" else 1.0)
-    return g["compile_s"] * compile_included + env + grad + evals
+    return compile_s(program) * compile_included + env + grad + evals
+
+
+def compile_s(program: str) -> float:
+    """The compilation share of a train unit's estimate (``estimate_s``): what a unit whose programs
+    were compiled ahead, while another one trained, does not wait for."""
+    return GPU_COST["ppo_compile_s" if program == "ppo" else "compile_s"]
 
 
 def memory_lanes(config: K.CampaignConfig, program: str, steps: int) -> int:
@@ -99,4 +105,4 @@ def max_lanes(config: K.CampaignConfig, program: str, steps: int, agent: str = "
     return max(lo, 1)
 
 
-__all__ = ["GPU_COST", "bytes_per_lane", "lep_estimate_s", "estimate_s", "memory_lanes", "max_lanes"]
+__all__ = ["GPU_COST", "bytes_per_lane", "lep_estimate_s", "estimate_s", "compile_s", "memory_lanes", "max_lanes"]

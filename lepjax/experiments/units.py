@@ -172,15 +172,21 @@ class TrainProgram:
     n_chunks: int
 
     def lower_specs(self):
-        """[(key, lower)] of its two programs, for ``Registry.precompile`` (one device only)."""
-        u = (self.unit.name, self.unit.digest)
+        """[(key, lower)] of its two programs (``program_keys``), for ``Registry.precompile`` (one device
+        only)."""
+        init_key, chunk_key = program_keys(self.unit)
 
         def lower_chunk():
             placed = lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=self.chunk.sharding)  # noqa: E731
             state = jax.tree.map(placed, jax.eval_shape(self.init.jitted, *self.args))
             return self.chunk.jitted.lower(state, self.n_cycles)
 
-        return [(u + ("init",), lambda: self.init.lower(*self.args)), (u + ("train chunk",), lower_chunk)]
+        return [(init_key, lambda: self.init.lower(*self.args)), (chunk_key, lower_chunk)]
+
+
+def program_keys(unit: Unit) -> tuple:
+    """The ``Registry`` keys of a train unit's two programs (init, train chunk)."""
+    return tuple((unit.name, unit.digest, what) for what in ("init", "train chunk"))
 
 
 def prepare_train(config: K.CampaignConfig, unit: Unit, units_root, *, shapes_only: bool = False) -> TrainProgram:
@@ -497,5 +503,5 @@ def run(config: K.CampaignConfig, unit: Unit, units_root, *, sources=(), registr
     return record
 
 
-__all__ = ["Cancelled", "Unit", "TrainProgram", "spec", "digest", "prepare_train", "run_train", "run_lep", "run", "load_policies",
+__all__ = ["Cancelled", "Unit", "TrainProgram", "program_keys", "spec", "digest", "prepare_train", "run_train", "run_lep", "run", "load_policies",
            "check_memory", "agent_config", "env_for", "params_template"]

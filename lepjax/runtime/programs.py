@@ -99,6 +99,14 @@ class Registry:
     def has(self, key) -> bool:
         return key in self._programs
 
+    def compiled(self, key) -> bool:
+        """Whether ``key`` is compiled and ready: not unknown, not still compiling, not failed."""
+        with self._lock:
+            value = self._programs.get(key)
+        if isinstance(value, concurrent.futures.Future):
+            return value.done() and not value.cancelled() and value.exception() is None
+        return value is not None
+
     def precompile(self, specs, ahead: bool = False) -> None:
         """Trace and compile ``specs`` = [(key, lower)] in the background, in order (keys already
         known are skipped). ``ahead``: programs needed later, which start compiling only once no
