@@ -2,6 +2,8 @@
 
     python experiments/pilot_lanes.py experiments/results/paper --unit lep1_ddpg --fig fig3 --value 25
     python experiments/pilot_lanes.py experiments/results/paper --unit noise.0 --fig fig3 --value 0.2
+    python experiments/pilot_lanes.py experiments/results/paper --preset paper3 --unit param_noise.0 \
+        --fig fig3 --value 0.2 --seeds 0
 
 The lanes keep their training keys and task instances, so a pilot lane is the campaign's lane up to
 float rounding (``lepjax.experiments.pilots``). The pilot is written atomically, with the campaign's
@@ -26,6 +28,7 @@ def main(argv=None) -> int:
     ap.add_argument("--method", default=None, help="gaussian, ou, lep, ... (default: any)")
     ap.add_argument("--value", type=float, default=None, help="sigma or LEP h (default: any)")
     ap.add_argument("--instances", type=int, nargs="*", default=None, help="task instances (default: all)")
+    ap.add_argument("--seeds", type=int, nargs="*", default=None, help="seed indices (default: all)")
     ap.add_argument("--preset", default=None, help="the config the folder records (needed if it holds several)")
     args = ap.parse_args(argv)
     try:
@@ -34,7 +37,8 @@ def main(argv=None) -> int:
             raise ValueError(f"{args.results}: records {len(configs)} configs of preset {args.preset}; "
                              "pick one with --preset")
         config = configs[0]
-        unit = pilots.pilot_unit(config, args.unit, args.fig, args.method, args.value, args.instances)
+        unit = pilots.pilot_unit(config, args.unit, args.fig, args.method, args.value, args.instances,
+                                   args.seeds)
         check_writable(pilots.root(args.results), "results")
     except ValueError as e:  # UserError, a bad file: one line
         print(f"pilot_lanes: {e}", file=sys.stderr)

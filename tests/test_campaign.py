@@ -430,9 +430,12 @@ def test_a_lane_trains_the_same_in_a_merged_program_as_alone(one_call, tmp_path,
     capsys.readouterr()
     assert pilot.main([str(tmp_path), "--unit", "nope", "--fig", "fig3"]) == 2
     assert pilot.main([str(tmp_path), "--unit", "fig3-noise", "--fig", "fig3", "--method", "pink"]) == 2
+    assert pilot.main([str(tmp_path), "--unit", "fig3-noise", "--fig", "fig3", "--seeds", "1"]) == 2
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 2 and "--unit 'nope': not a train unit" in err[0]
-    assert "it holds ['fig3 gaussian 0.2', 'fig3 ou 0.2']" in err[1]
+    assert len(err) == 3 and "--unit 'nope': not a train unit" in err[0]
+    assert "it holds ['fig3 gaussian 0.2', 'fig3 ou 0.2'] (seeds [0])" in err[1]
+    assert "--seeds [1]: no lane of unit fig3-noise matches" in err[2]
+    assert [ln.seed for ln in pilots.pilot_unit(both, "fig3-noise", "fig3", seeds=[0]).lanes] == [0, 0]
 
 
 def test_only_runs_its_units_in_the_order_given(tmp_path, monkeypatch):

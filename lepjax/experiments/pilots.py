@@ -42,9 +42,9 @@ def digest(unit, lanes) -> str:
 
 
 def pilot_unit(config: K.CampaignConfig, unit_name: str, fig: str, method: str = None, value: float = None,
-               instances=None):
+               instances=None, seeds=None):
     """The ``Unit`` holding the lanes of the plan's unit ``unit_name`` that belong to ``fig`` and match
-    ``method`` / ``value`` / ``instances`` (None: any), named after them; UserError if none match."""
+    ``method`` / ``value`` / ``instances`` / ``seeds`` (None: any), named after them; UserError if none match."""
     from lepjax.experiments import campaign  # noqa: PLC0415
 
     by_name = {u.name: u for u in campaign.plan(config)}
@@ -53,11 +53,13 @@ def pilot_unit(config: K.CampaignConfig, unit_name: str, fig: str, method: str =
         trains = [u.name for u in by_name.values() if u.kind == "train"]
         raise UserError(f"--unit {unit_name!r}: not a train unit of the {config.preset} plan; choose one of {trains}")
     lanes = tuple(ln for ln in unit.lanes if ln.fig == fig and (method is None or ln.method == method)
-                  and (value is None or np.isclose(ln.value, value)) and (instances is None or ln.instance in instances))
+                  and (value is None or np.isclose(ln.value, value)) and (instances is None or ln.instance in instances)
+                  and (seeds is None or ln.seed in seeds))
     if not lanes:
         have = sorted({f"{ln.fig} {ln.method} {ln.value:g}" for ln in unit.lanes})
-        raise UserError(f"--fig {fig} --method {method} --value {value} --instances {instances}: no lane of unit "
-                        f"{unit_name} matches; it holds {have}")
+        raise UserError(f"--fig {fig} --method {method} --value {value} --instances {instances} --seeds {seeds}: "
+                        f"no lane of unit {unit_name} matches; it holds {have} (seeds "
+                        f"{sorted({ln.seed for ln in unit.lanes})})")
     tag = "-".join(str(x) for x in (fig, method, None if value is None else f"{value:g}") if x is not None)
     d = digest(unit, lanes)
     return dataclasses.replace(unit, name=f"{PREFIX}{unit_name}-{tag}-{len(lanes)}lanes-{d[:6]}", lanes=lanes, digest=d)
