@@ -3,7 +3,7 @@
     python experiments/diagnose_policies.py experiments/results/paper --unit lep1_ddpg --task force
 
 Rolls out, noise-free, the policies a finished train unit saved (the continuous-learning pipeline's,
-``units.load_policies``) on their own task instances, and every scripted mode of the task
+``lep_units.load_policies``) on their own task instances, and every scripted mode of the task
 (``lepjax.envs.scripted``: the full solution and its partial versions) on the first
 ``--scripted-instances`` of those instances. For each it reports the normalised return, the mean of
 every reward term over the episode (each in [0, 1]; ``tasks.reward_terms``), on the table tasks the
@@ -28,7 +28,7 @@ from lepjax.envs import scripted, success
 from lepjax.envs.tasks import TERMS, WEIGHTS, episode_length_of
 from lepjax.experiments import campaign
 from lepjax.experiments import lanes as LN
-from lepjax.experiments import units as U
+from lepjax.experiments import lep_units
 from lepjax.io import atomic_write_text, check_writable
 from lepjax.runtime import records
 
@@ -89,12 +89,12 @@ def diagnose(results, unit_name: str, task: str, n_policies: int = None, n_scrip
     if not records.read_record(units_root, unit_name)["counts"].get("params_lanes"):
         raise ValueError(f"diagnose: {unit_name} saved no {task} policies (units keep the pipeline's policies only: "
                          "lep1_ddpg, ppo)")
-    pol = U.load_policies(config, units_root, unit)
+    pol = lep_units.load_policies(config, units_root, unit)
     idx = [j for j, ln in enumerate(pol["lanes"]) if ln.task == task][:n_policies]
     if not idx:
         raise ValueError(f"diagnose: {unit_name} saved no {task} policies (it has {sorted({ln.task for ln in pol['lanes']})})")
     key = jax.random.PRNGKey(ROLLOUT_SEED)
-    traj = U.rollouts(dataclasses.replace(config, rollout_episodes=1), pol, idx, key, keys=ROLLOUT_KEYS)
+    traj = lep_units.rollouts(dataclasses.replace(config, rollout_episodes=1), pol, idx, key, keys=ROLLOUT_KEYS)
     inst = LN.instance_params(config, [pol["lanes"][j] for j in idx])
     rows = {f"{unit_name} policies ({pol['lanes'][idx[0]].method}, {task})": summarise(traj, inst, task)}
     few = jax.tree.map(lambda x: x[:n_scripted], inst)

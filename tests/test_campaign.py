@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lepjax.experiments import campaign, collect, configs, pilots
+from lepjax.experiments import campaign, collect, configs, lep_units, pilots
 from lepjax.runtime import claims, records
 
 REPO = Path(__file__).resolve().parents[1]
@@ -174,7 +174,7 @@ def test_an_lep_unit_trains_its_leps_in_one_program_as_one_by_one(one_call, tmp_
     by_name = {u.name: u for u in campaign.plan(cfg)}
     leps = {}
     for together in (False, True):
-        monkeypatch.setattr(campaign.U, "lep_fit_together", lambda together=together: together)
+        monkeypatch.setattr(lep_units, "lep_fit_together", lambda together=together: together)
         root = tmp_path / str(together)
         shutil.copytree(one_call[0] / "units" / "fig3-ppo", root / "fig3-ppo")
         rec = campaign.U.run(cfg, by_name["fig3-lep1"], root, sources=[by_name["fig3-ppo"]])

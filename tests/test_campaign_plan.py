@@ -78,7 +78,7 @@ def test_config_validation_and_set_parsing():
 def test_lep_fallback_is_per_stage_and_leaves_the_other_stages_digests():
     """``fallback_unsolved`` names the LEP stages that may train on the best unsolved policies; turning
     it on for lep2 keeps the digests of lep1 and of the units before it (done units stay valid)."""
-    from lepjax.experiments import units as U
+    from lepjax.experiments import lep_units
 
     paper = configs.preset("paper")
     late = configs.with_overrides(paper, ["fallback_unsolved=lep2"])
@@ -92,10 +92,10 @@ def test_lep_fallback_is_per_stage_and_leaves_the_other_stages_digests():
         configs.with_overrides(paper, ["fallback_unsolved=lep3"])
     final = np.array([0.5, 0.7, 0.6, 0.1])  # none at the threshold 0.9
     small = dataclasses.replace(late, min_policies=2, pipe_instances=4)
-    use, rec = U._select(final, 0.9, small, "lep2", "lep2 (circle)")
+    use, rec = lep_units._select(final, 0.9, small, "lep2", "lep2 (circle)")
     assert use.tolist() == [1, 2] and rec["fallback_used"] and rec["n_solved"] == 0
     with pytest.raises(ValueError, match=r"lep1 \(reach\): only 0 of 4 .*--set fallback_unsolved=lep1,lep2"):
-        U._select(final, 0.9, small, "lep1", "lep1 (reach)")
+        lep_units._select(final, 0.9, small, "lep1", "lep1 (reach)")
 
 
 def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():

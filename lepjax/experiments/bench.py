@@ -34,7 +34,6 @@ from lepjax.agents import ddpg, ppo
 from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
 from lepjax.evaluation import evaluate
-from lepjax.io import read_json
 from lepjax.pytree import tree_bytes
 
 SUB = C.CONTROL_SUBSTEPS  # physics steps per control step

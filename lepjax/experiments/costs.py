@@ -49,7 +49,7 @@ def bytes_per_lane(config: K.CampaignConfig, steps: int) -> float:
 
 def lep_estimate_s(config: K.CampaignConfig, together: bool = True) -> float:
     """Estimated seconds of an LEP unit on one H100: its LEPs (one per h) trained as lanes of one
-    program (``together``, as ``units.run_lep`` does on a GPU), or one program after another (records
+    program (``together``, as ``lep_units.run_lep`` does on a GPU), or one program after another (records
     with ``lep_fit`` "one_by_one", and those from before it was recorded)."""
     g, hs = GPU_COST, config.lep_hs()
     fits = [max(hs)] if together else hs

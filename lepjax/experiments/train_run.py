@@ -143,7 +143,7 @@ def load_run(run_dir):
     from lepjax.io import load_npz, read_json
 
     run_dir = Path(run_dir)
-    fix = f"give the --out folder of a finished `lepjax train` run (it writes curves.json and params.npz)"
+    fix = "give the --out folder of a finished `lepjax train` run (it writes curves.json and params.npz)"
     if not (run_dir / "curves.json").exists():
         raise UserError(f"--run {run_dir}: no curves.json there; {fix}")
     doc = read_json(run_dir / "curves.json", "train record", "rerun the lepjax train command that wrote it")
