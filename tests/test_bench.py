@@ -121,7 +121,9 @@ def test_profile_iteration_cases_parse_or_name_the_bad_one():
     parse = _bench_script("profile_iteration").parse_case
     assert parse("lep:320:16:1") == ("lep", 320, 16, 1, "baselines")
     assert parse("ddpg:80:16:101:lillicrap") == ("ddpg", 80, 16, 101, "lillicrap")
-    for bad in ("x", "sac:1:1:1", "ddpg:400:16", "ddpg:4oo:16:1", "ddpg:80:16:1:nosuch"):
+    assert parse("ddpg.param_noise:300:16:1") == ("ddpg.param_noise", 300, 16, 1, "baselines")
+    for bad in ("x", "sac:1:1:1", "ddpg:400:16", "ddpg:4oo:16:1", "ddpg:80:16:1:nosuch", "ddpg.nosuch:1:1:1",
+                "lep.pink:1:1:1"):
         with pytest.raises(SystemExit, match=f"--cases '{bad}': want agent:lanes:envs:K"):
             parse(bad)
 

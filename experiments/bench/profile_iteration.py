@@ -8,8 +8,9 @@ t_env and t_grad:
 
     chunk(K) - eval = n_cycles * (100 t_env + K t_grad)
 
-Cases (force task: the table, as in the contact tasks): DDPG Gaussian at (L, E, K) for K in
-{1, 101}; DDPG + LEP (h 25) at K = 1 (the LSTM's cost per env step); PPO at (L, E). Programs are
+Cases (force task: the table, as in the contact tasks): DDPG Gaussian (or another noise,
+``ddpg.param_noise``) at (L, E, K) for K in {1, 101}; DDPG + LEP (h 25) at K = 1 (the LSTM's cost
+per env step); PPO at (L, E). Programs are
 lowered one after the other, compiled in ``--compile-threads`` threads, then run one at a time.
 It also counts the kernels of each compiled chunk (``kernel_counts``: per while-loop body, so the env
 step's and the gradient step's apart), with ``--compile-only`` too: that needs no GPU time beyond the
@@ -39,6 +40,7 @@ import jax  # noqa: E402
 
 from lepjax import envs  # noqa: E402
 from lepjax.agents import ddpg  # noqa: E402
+from lepjax.exploration import NOISE_NAMES  # noqa: E402
 from lepjax.experiments.bench import TrainCase, device_time_summary  # noqa: E402
 from lepjax.io import atomic_write_text, run_metadata  # noqa: E402
 
@@ -114,13 +116,16 @@ def kernel_counts(compiled) -> dict:
 
 def parse_case(s):
     """agent:L:E:K[:preset] (agent, lanes, envs per lane, K, the DDPG preset, default baselines), e.g.
-    ddpg:800:16:1, lep:320:16:1, ppo:180:16:0, ddpg:80:16:101:lillicrap."""
+    ddpg:800:16:1, lep:320:16:1, ppo:180:16:0, ddpg:80:16:101:lillicrap. Agent ddpg explores with
+    Gaussian noise; ddpg.<noise> with another of ``exploration.NOISE_NAMES``, e.g. ddpg.param_noise."""
     parts = s.split(":")
     preset = parts.pop() if len(parts) == 5 else "baselines"
-    if (len(parts) != 4 or parts[0] not in ("ddpg", "lep", "ppo") or not all(p.isdigit() for p in parts[1:])
-            or preset not in ddpg.PRESET_NAMES):
-        raise SystemExit(f"profile_iteration: --cases {s!r}: want agent:lanes:envs:K[:preset] with agent ddpg, lep or "
-                         f"ppo, whole numbers and a preset of {list(ddpg.PRESET_NAMES)}, e.g. ddpg:400:16:101")
+    agent, _, noise = parts[0].partition(".") if parts else ("", "", "")
+    if (len(parts) != 4 or agent not in ("ddpg", "lep", "ppo") or not all(p.isdigit() for p in parts[1:])
+            or preset not in ddpg.PRESET_NAMES or (noise and (agent != "ddpg" or noise not in NOISE_NAMES))):
+        raise SystemExit(f"profile_iteration: --cases {s!r}: want agent:lanes:envs:K[:preset] with agent ddpg, "
+                         f"ddpg.<noise> (noise one of {list(NOISE_NAMES)}), lep or ppo, whole numbers and a preset "
+                         f"of {list(ddpg.PRESET_NAMES)}, e.g. ddpg:400:16:101 or ddpg.param_noise:300:16:1")
     return parts[0], int(parts[1]), int(parts[2]), int(parts[3]), preset
 
 
@@ -156,7 +161,9 @@ def main(argv=None):
         if a == "ppo":
             c = TrainCase("ppo", None, L, env, num_envs=E, eval_episodes=1)
         else:
-            c = TrainCase(a, "gaussian" if a == "ddpg" else None, L, env, train_steps=K, ddpg_cycles=args.cycles, **kw)
+            agent, _, noise = a.partition(".")
+            c = TrainCase(agent, (noise or "gaussian") if agent == "ddpg" else None, L, env, train_steps=K,
+                          ddpg_cycles=args.cycles, **kw)
         c.spec = spec
         t0 = time.perf_counter()
         c.lower()
@@ -209,12 +216,12 @@ def main(argv=None):
     derived = []
     for spec, r in by.items():
         a, L, E, K, preset = parse_case(spec)
-        if a != "ddpg" or K != 1:
+        if a.partition(".")[0] != "ddpg" or K != 1:
             continue
-        r2 = by.get(f"ddpg:{L}:{E}:101" + ("" if preset == "baselines" else f":{preset}"))
+        r2 = by.get(f"{a}:{L}:{E}:101" + ("" if preset == "baselines" else f":{preset}"))
         n = args.cycles
         per_cycle = (r["t_chunk_s"] - r["t_eval_s"]) / n
-        d = {"L": L, "E": E, "preset": preset, "cycle_s_K1": per_cycle}
+        d = {"agent": a, "L": L, "E": E, "preset": preset, "cycle_s_K1": per_cycle}
         if r2:
             t_grad = ((r2["t_chunk_s"] - r2["t_eval_s"]) / n - per_cycle) / 100
             d.update(t_grad_ms=1e3 * t_grad, t_env_ms=1e3 * (per_cycle - t_grad) / 100)
