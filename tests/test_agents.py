@@ -16,7 +16,7 @@ from lepjax import normalize, replay
 from lepjax.agents import common, ddpg, ppo
 from lepjax.envs import PointMassEnv, PointMassParams, pointmass_expert
 from lepjax.evaluation import episode_returns, evaluate
-from lepjax.exploration import NOISE_NAMES, stack_params
+from lepjax.exploration import NOISE_NAMES, param_noise, stack_params
 
 ENV = PointMassEnv()
 # Two easy task instances, the second one the first shifted by (0.1, 0.3) (start-goal distance
@@ -402,6 +402,43 @@ def test_ddpg_param_noise_with_several_envs_perturbs_each_env():
     assert np.all(np.isfinite(np.asarray(state.curve)))
     summary = ddpg.exploration_summary(np.asarray(state.explore).sum(0), int(state.env_steps))
     assert summary["noise_to_action"] > 0 and np.all(summary["abs_noise"] > 0)
+
+
+def test_ddpg_param_noise_with_several_envs_redraws_each_copy_at_cycle_start():
+    """E > 1 (Baselines nenvs > 1): every cycle starts with fresh copies of the current actor, one per
+    env, from the state's key; mid-episode (the cycle's 20 steps end no 40-step episode)."""
+    E = 2
+    cfg = ddpg.make_config("baselines", exploration="param_noise", **{**TINY_DDPG, "replay_capacity": 200,
+                                                                      "total_steps": 160, "eval_every": 40}, num_envs=E)
+    assert cfg.rollout_steps < ENV.episode_length
+    trainer = ddpg.make_train(cfg, ENV)
+    chunk = jax.jit(trainer.train_chunk, static_argnums=1)
+    s0 = trainer.init(TINY_KEYS[0], _lane(TINY_PARAMS, 0), ddpg.make_hparams(cfg))
+    s1, _ = chunk(s0, 1)
+    s2, _ = chunk(s1, 1)
+    for before, after in ((s0, s1), (s1, s2)):
+        _, k_perturb = jax.random.split(before.key)
+        expected = [param_noise.perturb_params(k, before.actor, before.noise_state.stddev[e])
+                    for e, k in enumerate(jax.random.split(k_perturb, E))]
+        for e in range(E):
+            for got, want in zip(jax.tree.leaves(after.behaviour_actor), jax.tree.leaves(expected[e])):
+                np.testing.assert_allclose(np.asarray(got[e]), np.asarray(want), rtol=1e-6, atol=1e-7)
+    assert not np.allclose(jax.tree.leaves(s1.behaviour_actor)[0], jax.tree.leaves(s2.behaviour_actor)[0])
+
+
+@pytest.mark.parametrize("interval", [4, 5, 12])
+def test_ddpg_param_noise_adapts_at_the_cycles_due_steps(interval):
+    """The stddev adapts before gradient steps t = 0, interval, 2 interval, ... < train_steps (10) of
+    every cycle (Baselines ``t_train % interval == 0``): ceil(10 / interval) times per cycle. With sigma
+    far above any distance every adaptation multiplies the stddev by the coefficient, so it counts them."""
+    cfg = ddpg.make_config("baselines", exploration="param_noise", **{**TINY_DDPG, "param_noise_interval": interval})
+    trainer = ddpg.make_train(cfg, ENV)
+    hp = ddpg.make_hparams(cfg, noise={"sigma": 100.0, "initial_stddev": 0.01, "adoption_coefficient": 1.5})
+    _, m = jax.jit(trainer.train_chunk, static_argnums=1)(trainer.init(TINY_KEYS[0], _lane(TINY_PARAMS, 0), hp), 4)
+    counts = np.log(np.asarray(m["param_noise_stddev"]) / 0.01) / np.log(1.5)
+    per_cycle = -(-cfg.train_steps // interval)
+    np.testing.assert_allclose(counts, per_cycle * np.arange(1, 5), atol=1e-3)
+    assert np.all(np.isfinite(np.asarray(m["critic_loss"])))
 
 
 def test_ddpg_exploration_statistics_per_period():

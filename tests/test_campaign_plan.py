@@ -75,6 +75,18 @@ def test_config_validation_and_set_parsing():
         configs.with_overrides(cfg, ["seeds=two"])
 
 
+def test_param_noise_units_name_when_the_acting_copies_are_drawn():
+    """Only param-noise units carry the perturbation rule (so a unit trained under another rule is not
+    taken for one of them), and it follows the envs per lane."""
+    from lepjax.experiments import units as U
+    paper3 = configs.preset("paper3")
+    assert paper3.ddpg_num_envs > 1
+    for cfg, rule in ((paper3, "cycle start"), (dataclasses.replace(paper3, ddpg_num_envs=1), "episode start")):
+        specs = {u.program: U.spec(cfg, u) for u in campaign.plan(cfg) if u.kind == "train"}
+        assert specs["param_noise"]["param_noise_perturb"] == rule
+        assert all("param_noise_perturb" not in sp for program, sp in specs.items() if program != "param_noise")
+
+
 def test_lep_fallback_is_per_stage_and_leaves_the_other_stages_digests():
     """``fallback_unsolved`` names the LEP stages that may train on the best unsolved policies; turning
     it on for lep2 keeps the digests of lep1 and of the units before it (done units stay valid)."""

@@ -47,9 +47,12 @@ Choices (all from Baselines unless marked):
     ``clip(mu(s) + noise, -1, 1)``; ``reset`` at every episode start; never annealed. The process sees
     the *normalised, clipped* observation (the raw one if ``process.obs_input == "raw"``, as for LEP)
     and the step t within the episode. ``param_noise`` acts with
-    a copy of the actor perturbed at each episode start (``perturb_params`` with the current stddev)
-    and adapts the stddev every ``param_noise_interval`` (50) gradient steps on a replay batch, once
-    the replay holds a batch (Baselines ``adapt_param_noise``).
+    a copy of the actor perturbed (``perturb_params`` with the current stddev) at each episode start
+    with one env, at each cycle start with E > 1, one copy per env (Baselines ``agent.reset()``: at
+    ``done`` if nenvs == 1, else at every cycle, "impossible to reset agent at the end of the episode
+    in each of the environments"), and adapts the stddev before gradient steps t = 0, 50, 100, ... of
+    each cycle (``param_noise_interval``) on a replay batch once the replay holds one (Baselines
+    ``adapt_param_noise`` at ``t_train % param_noise_adaption_interval == 0``).
 Everything a lane needs (key, task instance, hyperparameters) is an argument: no host callbacks.
 """
 import dataclasses
@@ -339,7 +342,7 @@ def make_train(config: DDPGConfig, env) -> Trainer:
             obs2, env_state, reward, done, info = train_env.step(k_env, env_state, action, s.env_params)
             terminated, truncated = common.env_flags(done, info)
             noise_state = common.tree_where(done, noise.reset(k_reset, noise_state, hp.noise), noise_state)
-            if use_param_noise:
+            if use_param_noise and E == 1:  # one env: a fresh copy at its episode starts (Baselines nenvs == 1)
                 fresh = param_noise.perturb_params(k_perturb, s.actor, noise_state.stddev)
                 behaviour = common.tree_where(done, fresh, behaviour)
             ep_ret = ep_ret + reward
@@ -368,17 +371,18 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         )
         return s, (ep_returns, dones)
 
-    def train_step(s: DDPGState, _):
+    def train_step(s: DDPGState, _, adapt=False):
+        """One gradient step; ``adapt`` (static): first adapt the param-noise stddev on a replay batch."""
         hp = s.hparams
         key, k_batch, k_adapt, k_adapt_batch = jax.random.split(s.key, 4)
         noise_state = s.noise_state
-        if use_param_noise:
+        if adapt:
             ab = replay.sample(k_adapt_batch, s.buffer, config.batch_size)
             o = norm(s.obs_rms, ab.obs)
             stddev = noise_state.stddev if E == 1 else noise_state.stddev[0]  # the envs' stddevs adapt together
             adaptive = param_noise.perturb_params(k_adapt, s.actor, stddev)
             dist = param_noise.action_distance(actor_apply(config, s.actor, o), actor_apply(config, adaptive, o))
-            due = (s.grad_steps % config.param_noise_interval == 0) & (s.buffer.size >= config.batch_size)
+            due = s.buffer.size >= config.batch_size
             noise_state = common.tree_where(due, param_noise.adapt(noise_state, dist, hp.noise), noise_state)
         b = replay.sample(k_batch, s.buffer, config.batch_size)
         o, o2 = norm(s.obs_rms, b.obs), norm(s.obs_rms, b.next_obs)
@@ -406,10 +410,37 @@ def make_train(config: DDPGConfig, env) -> Trainer:
         )
         return s, (c_loss, a_loss)
 
+    def gradient_steps(s: DDPGState):
+        """The cycle's ``train_steps`` gradient steps; with param noise the stddev adapts before steps
+        t = 0, interval, 2 interval, ... of the cycle (Baselines: ``t_train % interval == 0``), as blocks
+        of one adapting step and interval - 1 plain ones, so no other step pays for the adaptation."""
+        if not use_param_noise:
+            return jax.lax.scan(train_step, s, None, length=config.train_steps)
+
+        def block(s, n):  # one adapting step, then n - 1 plain ones: losses (n,), (n,)
+            s, first = train_step(s, None, adapt=True)
+            s, rest = jax.lax.scan(train_step, s, None, length=n - 1)
+            return s, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+
+        interval = config.param_noise_interval
+        full, rest = divmod(config.train_steps, interval)
+        losses = []
+        if full:
+            s, blocks = jax.lax.scan(lambda s, _: block(s, interval), s, None, length=full)
+            losses.append(jax.tree.map(lambda x: x.reshape(-1), blocks))
+        if rest:
+            s, last = block(s, rest)
+            losses.append(last)
+        return s, jax.tree.map(lambda *xs: jnp.concatenate(xs), *losses)
+
     def cycle(s: DDPGState):
         """``rollout_steps`` env steps, then ``train_steps`` gradient steps; metrics of the cycle."""
+        if use_param_noise and E > 1:  # several envs: fresh copies at every cycle start (Baselines nenvs > 1)
+            key, k_perturb = jax.random.split(s.key)
+            s = s.replace(key=key, behaviour_actor=per_env(lambda k, ns: param_noise.perturb_params(
+                k, s.actor, ns.stddev))(env_keys(k_perturb), s.noise_state))
         s, (returns, dones) = jax.lax.scan(env_step, s, None, length=config.rollout_steps)
-        s, (c_loss, a_loss) = jax.lax.scan(train_step, s, None, length=config.train_steps)
+        s, (c_loss, a_loss) = gradient_steps(s)
         metrics = {"critic_loss": jnp.mean(c_loss), "actor_loss": jnp.mean(a_loss),
                    **loop.episode_metrics(returns, dones, s.env_steps)}
         if use_param_noise:

@@ -88,6 +88,8 @@ def spec(config: K.CampaignConfig, unit: Unit) -> dict:
                    replay_capacity=c.replay_capacity(steps[0]))
         if unit.program == "lep":
             out.update(lep_scale=c.lep_scale, lep_hidden=c.lep_hidden)
+        if unit.program == "param_noise":  # when the acting copies are drawn afresh (lepjax.agents.ddpg)
+            out.update(param_noise_perturb="cycle start" if c.ddpg_num_envs > 1 else "episode start")
     return out
 
 

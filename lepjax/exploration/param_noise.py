@@ -4,9 +4,11 @@ Baselines' ``AdaptiveParamNoiseSpec`` (baselines/ddpg/noise.py) and its use in b
 As a :class:`NoiseProcess` its action noise is zero: exploration comes from acting with a perturbed
 copy of the actor. The agent, holding ``state`` (the current parameter stddev), does what Baselines does:
 
-  * every episode start: ``perturbed = perturb_params(key, actor_params, state.stddev)`` and acts
-    with ``perturbed`` until the next episode (``reset`` leaves the stddev unchanged);
-  * every ``ADAPTATION_INTERVAL`` training steps: perturb a separate copy with the current stddev,
+  * at every ``agent.reset()``: ``perturbed = perturb_params(key, actor_params, state.stddev)``, then
+    act with ``perturbed`` (``reset`` leaves the stddev unchanged); Baselines resets the agent at each
+    episode start with one env and at each cycle start (before its rollout steps) with several;
+  * before every ``ADAPTATION_INTERVAL``-th training step of a cycle (t_train = 0, 50, ...): perturb
+    a separate copy with the current stddev,
     ``d = action_distance(actor(batch_obs), adaptive_actor(batch_obs))`` on a replay batch, then
     ``state = adapt(state, d, params)``.
 
