@@ -87,6 +87,28 @@ def test_param_noise_units_name_when_the_acting_copies_are_drawn():
         assert all("param_noise_perturb" not in sp for program, sp in specs.items() if program != "param_noise")
 
 
+def test_lillicrap_set_changes_only_the_lillicrap_lanes(tmp_path):
+    """``--set lillicrap_set=tau=...,hidden=AxB`` reaches the Lillicrap units' trainer and
+    hyperparameters and their digests; every other unit keeps its digest; a bad item is one line."""
+    from lepjax.experiments import units as U
+    base = configs.preset("tiny", figures=("fig3",), lillicrap=True)
+    cfg = configs.with_overrides(base, ["lillicrap_set=tau=0.05,hidden=8x8"])
+    assert cfg.lillicrap_changes() == ({"hidden": (8, 8)}, {"tau": 0.05})
+    before, after = ({u.name: u for u in campaign.plan(c)} for c in (base, cfg))
+    lil = [n for n, u in after.items() if u.agent_preset == "lillicrap" and u.program == "noise"]
+    assert lil and all(before[n].digest != after[n].digest for n in lil)
+    assert all(before[n].digest == u.digest for n, u in after.items() if u.agent_preset != "lillicrap")
+    tp = U.prepare_train(cfg, after[lil[0]], tmp_path, shapes_only=True)
+    assert tp.acfg.hidden == (8, 8) and np.allclose(np.asarray(tp.args[2].tau), 0.05)
+    noise = next(u for u in after.values() if u.program == "noise" and u.agent_preset == "baselines")
+    tp = U.prepare_train(cfg, noise, tmp_path, shapes_only=True)
+    assert tp.acfg.hidden == (64, 64) and np.allclose(np.asarray(tp.args[2].tau), 0.01)
+    for bad, match in (("tau", "expected FIELD=VALUE"), ("hidden=8y8", "not a valid hidden"),
+                       ("tau=2", "tau must lie in")):
+        with pytest.raises(ValueError, match=f"lillicrap_set.*{match}"):
+            configs.with_overrides(base, [f"lillicrap_set={bad}"])
+
+
 def test_lep_fallback_is_per_stage_and_leaves_the_other_stages_digests():
     """``fallback_unsolved`` names the LEP stages that may train on the best unsolved policies; turning
     it on for lep2 keeps the digests of lep1 and of the units before it (done units stay valid)."""

@@ -58,6 +58,10 @@ PAPER_LEP_H = 25  # the pipeline's own LEP window (ours: the middle of the h gri
 PAPER_LEP_HIDDEN = 128  # LSTM units (ours, lepjax.lep.model.DEFAULT_HIDDEN)
 PAPER_LEP_STEPS = 20_000  # LEP gradient steps (ours)
 LILLICRAP_OU_SIGMA = 0.2  # Lillicrap et al. 2016 Sec. 7: OU theta 0.15, sigma 0.2 (the sensitivity row)
+LILLICRAP_SETTABLE = {"actor_lr": float, "critic_lr": float, "critic_l2": float, "gamma": float, "tau": float,
+                      "hidden": lambda v: tuple(int(x) for x in v.split("x")), "init": str}
+"""What ``lillicrap_set`` may change in the ``lillicrap`` DDPG preset (``lepjax.agents.ddpg``): its
+hyperparameters, and its networks' hidden sizes (written "64x64") and init ("glorot", "fan_in")."""
 LEP_STAGES = ("lep1", "lep2")  # the pipeline's LEP units (paper Sec. II-C: LEP1 from PPO, LEP2 from DDPG + LEP1)
 UNIT_MEMORY_GIB = 60.0
 """Train state per unit program (ours): an 80 GB H100 leaves about 79 GiB to XLA, and the rest is
@@ -87,6 +91,9 @@ class CampaignConfig:
     lep_h: tuple = H_GRID
     ppo: bool = True
     lillicrap: bool = False
+    lillicrap_set: tuple = dataclasses.field(default=(), metadata={"items": str})
+    """Changes to the ``lillicrap`` preset of that row's lanes, as "FIELD=VALUE" (``LILLICRAP_SETTABLE``,
+    e.g. "tau=0.01", "hidden=64x64"): a sensitivity folder asks which part of the preset matters."""
     # agents (every lane)
     ddpg_num_envs: int = PAPER_NUM_ENVS
     ddpg_train_steps: int = PAPER_DDPG_TRAIN_STEPS
@@ -168,6 +175,8 @@ class CampaignConfig:
                 raise ValueError(f"{WHO}: unit_parts item {part!r}: expected POOL=K with K >= 1, "
                                  "e.g. noise:1024000:baselines=2")
         object.__setattr__(self, "unit_parts", tuple(str(p) for p in self.unit_parts))
+        self.lillicrap_changes()  # ValueError naming a bad item
+        object.__setattr__(self, "lillicrap_set", tuple(str(x) for x in self.lillicrap_set))
         fb = self.fallback_unsolved
         fb = LEP_STAGES if fb is True else () if fb is False else tuple(fb)
         for stage in fb:
@@ -194,6 +203,28 @@ class CampaignConfig:
             raise ValueError("config: min_policies * rollout_episodes must be >= 2 (the LEP's held-out split)")
 
     # ---- derived
+    def lillicrap_changes(self) -> tuple:
+        """``lillicrap_set`` as ({DDPGConfig field: value}, {DDPGHParams field: value}), validated
+        against ``ddpg.make_config("lillicrap")``; ValueError naming the item otherwise."""
+        from lepjax.agents import ddpg  # noqa: PLC0415  (configs stays importable without the agents)
+
+        config_kw, hparams_kw = {}, {}
+        for item in self.lillicrap_set:
+            key, sep, text = str(item).partition("=")
+            if not sep or key not in LILLICRAP_SETTABLE:
+                raise ValueError(f"{WHO}: lillicrap_set item {item!r}: expected FIELD=VALUE with FIELD one of "
+                                 f"{sorted(LILLICRAP_SETTABLE)}, e.g. tau=0.01 or hidden=64x64")
+            try:
+                value = LILLICRAP_SETTABLE[key](text)
+            except ValueError:
+                raise ValueError(f"{WHO}: lillicrap_set item {item!r}: {text!r} is not a valid {key}") from None
+            (config_kw if key in ("hidden", "init") else hparams_kw)[key] = value
+        try:
+            ddpg.make_hparams(ddpg.make_config("lillicrap", **config_kw), **hparams_kw)
+        except ValueError as e:
+            raise ValueError(f"{WHO}: lillicrap_set {list(self.lillicrap_set)}: {e}") from None
+        return config_kw, hparams_kw
+
     def fig_instances(self, fig: str) -> int:
         return self.instances[FIGS.index("fig6" if fig == "fig7" else fig)]
 

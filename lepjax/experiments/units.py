@@ -88,6 +88,8 @@ def spec(config: K.CampaignConfig, unit: Unit) -> dict:
                    replay_capacity=c.replay_capacity(steps[0]))
         if unit.program == "lep":
             out.update(lep_scale=c.lep_scale, lep_hidden=c.lep_hidden)
+        if unit.agent_preset == "lillicrap" and c.lillicrap_set:
+            out.update(lillicrap_set=list(c.lillicrap_set))
         if unit.program == "param_noise":  # when the acting copies are drawn afresh (lepjax.agents.ddpg)
             out.update(param_noise_perturb="cycle start" if c.ddpg_num_envs > 1 else "episode start")
     return out
@@ -126,9 +128,10 @@ def agent_config(config: K.CampaignConfig, unit: Unit, env, lep_config=None):
         process = lep.make_lep_noise(lep_config)
     else:
         process = "param_noise"
+    changes = c.lillicrap_changes()[0] if unit.agent_preset == "lillicrap" else {}
     return ddpg.make_config(unit.agent_preset, exploration=process, num_envs=c.ddpg_num_envs,
                             train_steps=c.ddpg_train_steps, batch_size=c.ddpg_batch_size,
-                            replay_capacity=c.replay_capacity(steps), replay_dtype=c.replay_dtype, **grid)
+                            replay_capacity=c.replay_capacity(steps), replay_dtype=c.replay_dtype, **grid, **changes)
 
 
 def lep_unit(unit: Unit, stage: str) -> str:
@@ -215,6 +218,7 @@ def prepare_train(config: K.CampaignConfig, unit: Unit, units_root, *, shapes_on
         hps = exploration.stack_params([one] * len(lanes))
     else:
         per = []
+        changes = config.lillicrap_changes()[1] if unit.agent_preset == "lillicrap" else {}
         for ln in lanes:
             if unit.program == "noise":
                 noise = {"branch": ln.method, "sigma": ln.value}
@@ -223,7 +227,7 @@ def prepare_train(config: K.CampaignConfig, unit: Unit, units_root, *, shapes_on
                          "period": int(ln.value)}
             else:
                 noise = {"sigma": ln.value}
-            per.append(ddpg.make_hparams(acfg, noise=noise))
+            per.append(ddpg.make_hparams(acfg, noise=noise, **changes))
         hps = exploration.stack_params(per)
     keys = LN.lane_keys(config, lanes)
     inst = LN.instance_params(config, lanes)
