@@ -19,6 +19,9 @@ from lepjax.experiments import campaign, collect, pilots
 from lepjax.io import atomic_write_text, check_writable
 
 
+DEFAULT_BASE = "experiments/results/paper"
+
+
 def _first(curve, steps, thr):
     hit = np.flatnonzero(np.asarray(curve) >= thr)
     return f"{int(steps[hit[0]]):,}" if hit.size else "never"
@@ -55,7 +58,9 @@ def compare(folder, base, preset: str = "paper") -> str:
         raise ValueError(f"{folder}: no finished pilot there has a lane that {base} has trained")
     what = ", ".join(f"`{k}` {v[0]} -> {v[1]}" for k, v in changed.items()) or "nothing"
     lines = [f"# `{folder}` against `{base}`", "", f"Changed: {what}. Written by "
-             f"`python experiments/compare_sensitivity.py {folder}`.", "",
+             f"`python experiments/compare_sensitivity.py {folder}"
+             f"{'' if preset == 'paper' else f' --preset {preset}'}"
+             f"{'' if str(base) == DEFAULT_BASE else f' --base {base}'}`.", "",
              "| fig | method | value | runs | reached the threshold (base / here) | final mean (base / here) | "
              "mean final difference (here - base) |", "|---|---|---:|---:|---|---|---:|"]
     for (fig, method, value), g in sorted(groups.items()):
@@ -74,7 +79,7 @@ def compare(folder, base, preset: str = "paper") -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder", help="the sensitivity folder (its campaign.json and pilots)")
-    ap.add_argument("--base", default="experiments/results/paper", help="the campaign it varies")
+    ap.add_argument("--base", default=DEFAULT_BASE, help="the campaign it varies")
     ap.add_argument("--preset", default="paper")
     args = ap.parse_args(argv)
     out = Path(args.folder) / "compare.md"

@@ -396,3 +396,15 @@ def test_compare_sensitivity_sets_each_pilot_lane_beside_the_same_lane_of_the_ba
               f"{c['curve_normalised'][j][-1]:.3f} |"
         assert row in text, row
 
+
+
+def test_compare_sensitivity_names_the_lillicrap_change_and_how_to_rerun_it():
+    """A paper3 sensitivity folder (the committed ``lillicrap_tau_0.01``): the changed preset field
+    is named, and the command it prints carries the preset it needs."""
+    sys.path.insert(0, str(REPO / "experiments"))
+    import compare_sensitivity
+
+    folder = REPO / "experiments/results/sensitivity/lillicrap_tau_0.01"
+    text = compare_sensitivity.compare(folder, REPO / "experiments/results/paper", "paper3")
+    assert "Changed: `lillicrap_set` () -> ('tau=0.01',)." in text and "--preset paper3" in text
+    assert "| fig3 | ou | 0.2 | 0 |" in text
