@@ -48,9 +48,10 @@ Choices (all from Baselines unless marked):
     the *normalised, clipped* observation (the raw one if ``process.obs_input == "raw"``, as for LEP)
     and the step t within the episode. ``param_noise`` acts with
     a copy of the actor perturbed (``perturb_params`` with the current stddev) at each episode start
-    with one env, at each cycle start with E > 1, one copy per env (Baselines ``agent.reset()``: at
-    ``done`` if nenvs == 1, else at every cycle, "impossible to reset agent at the end of the episode
-    in each of the environments"), and adapts the stddev before gradient steps t = 0, 50, 100, ... of
+    with one env, at each cycle start with E > 1 (Baselines ``agent.reset()``: at ``done`` if
+    nenvs == 1, else at every cycle, "impossible to reset agent at the end of the episode in each of
+    the environments"), one copy per env (ours: Baselines' VecEnv shares one copy, its MPI workers
+    each perturb their own), and adapts the stddev before gradient steps t = 0, 50, 100, ... of
     each cycle (``param_noise_interval``) on a replay batch once the replay holds one (Baselines
     ``adapt_param_noise`` at ``t_train % param_noise_adaption_interval == 0``).
 Everything a lane needs (key, task instance, hyperparameters) is an argument: no host callbacks.
