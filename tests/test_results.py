@@ -247,3 +247,18 @@ def test_the_beyond_table_reads_paper3s_figures_and_says_where_one_is_partial(tm
         "inconclusive (neither reached the threshold), final return higher: P(LEP > DDPG) 0.96 [0.89, 1.00] |"], rows
     drawn = [x for x in text.splitlines() if x.startswith(f"| [fig3]({collect.figure_dir(root, p3, 'fig3')}")]
     assert len(drawn) == 1 and "PARTIAL (450 of 576 runs; left out until all their runs are trained: ddpg_param_noise)" in drawn[0]
+    # the claims table: paper3's complete fig 4 replaces the missing row; its partial fig 3 stays out
+    claim_rows = tuple(f"| {f} | {results.CLAIMS[f]} |" for f in ("fig3", "fig4"))
+    main = [x for x in text.splitlines() if x.startswith(claim_rows)]
+    assert [x.split(" | ")[2] for x in main] == ["quick", "paper3"], main
+    assert f"[figure]({collect.figure_dir(root, p3, 'fig4') / 'fig4.png'})" in main[1]
+    assert results.held_results(text) == {"fig3": "quick", "fig4": "paper3"}
+    assert "(where `paper3` drew a figure from all its runs, its row follows)" in text
+    # after paper's own complete fig 4: both rows, paper's first
+    (root / "fig4").mkdir()
+    (root / "fig4" / "fig4_stats.json").write_text(json.dumps(small))
+    (root / "fig4" / "config.json").write_text(json.dumps({"config": {"preset": "paper"}, "runs": 40,
+                                                          "expected_runs": 40}))
+    text = results.write_results(quick, tmp_path / "RESULTS.md", campaign=root)
+    main = [x for x in text.splitlines() if x.startswith(claim_rows[1])]
+    assert [x.split(" | ")[2] for x in main] == ["paper", "paper3"], main
