@@ -253,7 +253,7 @@ def test_the_beyond_table_reads_paper3s_figures_and_says_where_one_is_partial(tm
     assert [x.split(" | ")[2] for x in main] == ["quick", "paper3"], main
     assert f"[figure]({collect.figure_dir(root, p3, 'fig4') / 'fig4.png'})" in main[1]
     assert results.held_results(text) == {"fig3": "quick", "fig4": "paper3"}
-    assert "(where `paper3` drew a figure from all its runs, its row follows)" in text
+    assert ", and after it the row of `paper3` where it drew a figure from all its runs (lepjax commit" in text
     # after paper's own complete fig 4: both rows, paper's first
     (root / "fig4").mkdir()
     (root / "fig4" / "fig4_stats.json").write_text(json.dumps(small))
