@@ -164,7 +164,7 @@ def test_the_cost_model_matches_the_paper_units_measured_on_a_gpu():
         est = costs.estimate_s(cfg, u.kind, u.program, len(u.lanes), cfg.total_steps, compile_included=False,
                                agent=u.lanes[0].agent)
         assert abs(est - t["train_s"]) <= 0.15 * t["train_s"], (name, est, t["train_s"])
-        model = costs.GPU_COST["ppo_compile_s" if u.program == "ppo" else "compile_s"]
+        model = costs.compile_s(u.program)
         assert t["compile_s"] <= 1.15 * model, (name, t["compile_s"], model)
 
 

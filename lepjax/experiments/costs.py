@@ -35,6 +35,10 @@ GPU_COST = {
     "lep_step_s_per_h": 2.9e-5,  # LEP training: seconds per gradient step and window step of the longest h
     # (the same fit; the LEPs of all h train as lanes of one program, latency-bound: the longest h's time)
     "compile_s": 60.0,  # a DDPG unit's programs, cold, --xla_gpu_autotune_level=0 (paper units: 57 / 55 s H100, 45 s H200)
+    # parameter noise's programs (the perturbed actor copies, the stddev's adaptation) against Gaussian
+    # noise's: train chunk 79.3 against 69.5 s compiled in one process on the H100
+    # (experiments/results/gpu/profile_param_noise_h100_2026-12-23); paper3 param_noise.0 waited 73 s
+    "param_noise_compile_factor": 1.14,
     "ppo_compile_s": 82.0,  # a PPO unit's programs, cold (H200: paper ppo 36 s with default flags, paper3 more_ppo 82 s with autotuning off)
 }
 
@@ -81,7 +85,9 @@ def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, 
 def compile_s(program: str) -> float:
     """The compilation share of a train unit's estimate (``estimate_s``): what a unit whose programs
     were compiled ahead, while another one trained, does not wait for."""
-    return GPU_COST["ppo_compile_s" if program == "ppo" else "compile_s"]
+    if program == "ppo":
+        return GPU_COST["ppo_compile_s"]
+    return GPU_COST["compile_s"] * (GPU_COST["param_noise_compile_factor"] if program == "param_noise" else 1.0)
 
 
 def memory_lanes(config: K.CampaignConfig, program: str, steps: int) -> int:
