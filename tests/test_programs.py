@@ -148,4 +148,6 @@ def test_compiled_says_ready_only_once_a_program_has_compiled_and_not_if_it_fail
     assert campaign.budget_estimate_s(unit, reg) == unit.est_s  # its chunk still to compile
     reg.precompile([(chunk_key, _lower(7.0))])
     reg.get(chunk_key, _lower(7.0))
-    assert campaign.budget_estimate_s(unit, reg) == unit.est_s - costs.compile_s("param_noise") == unit.est_s - 60
+    g = costs.GPU_COST
+    assert campaign.budget_estimate_s(unit, reg) == unit.est_s - costs.compile_s("param_noise")
+    assert costs.compile_s("param_noise") == g["compile_s"] * g["param_noise_compile_factor"] > costs.compile_s("noise")
