@@ -19,12 +19,11 @@ Lines per (task, B):
 Reported: control steps/s = B * steps / time (median of ``--repeats``), physics steps/s (x5), compile s
 (``jit(...).lower().compile()`` wall time; a persistent-cache hit is flagged, its time is a load).
 
-On CPU it also measures ``--xla_cpu_use_fusion_emitters`` (reach, B = 64) in two subprocesses with
-fresh compilation caches: the flag explicitly =true against lepjax's default (=false).
+The XLA:CPU fusion-emitter check (reach, B = 64, =true against lepjax's =false) is
+``bench_fusion_emitters.py`` beside this file.
 
     python experiments/bench/bench_env.py                                   # CPU, B = 1 .. 1024
     python experiments/bench/bench_env.py --full --out bench_gpu.json       # B = 1 .. 65536
-    python experiments/bench/bench_env.py --fusion-only                     # the fusion-emitter check
     python experiments/bench/bench_env.py --render a.json b.json            # tables of saved results
 The GPU command (compiles in threads, largest batches first, time budgets) is in BENCHMARKS.md.
 """
@@ -35,9 +34,7 @@ import os
 import platform
 import statistics
 from concurrent.futures import ThreadPoolExecutor
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -204,75 +201,6 @@ def bench_c(env, batch, args, nthread, start="home"):
             "ctrl_sps": phys / SUB, "nonfinite_state": bool(~np.all(np.isfinite(state)))}
 
 
-# -- fusion-emitter subprocesses (CPU) -----------------------------------------------------------------
-def fusion_child(args):
-    """reach, B = 64, stage by stage; the partial result is written after each stage (a parent's
-    timeout then still tells how far it got)."""
-    env, batch = make("reach"), 64
-    r = {"xla_flags": os.environ.get("XLA_FLAGS", ""), "batch": batch}
-    out = Path(args.child_out)
-
-    def stage(name, t0):
-        r[name] = time.perf_counter() - t0
-        out.write_text(json.dumps(r))
-        print(f"  [{r['xla_flags']}] {name}: {r[name]:.1f} s", flush=True)
-
-    t0 = time.perf_counter()
-    job = Job(env, "reach", "home", batch, "env", init_states(env, batch, "home"), args)
-    stage("init_s", t0)
-    t0 = time.perf_counter()
-    job.lower()
-    stage("lower_s", t0)
-    t0 = time.perf_counter()
-    job.compile()
-    stage("compile_s", t0)
-    t0 = time.perf_counter()
-    jax.block_until_ready(job.call(1, 0))
-    stage("first_chunk_s", t0)
-    r["first_chunk_ctrl_sps"] = batch * args.chunk / r["first_chunk_s"]
-    if r["first_chunk_s"] < 10.0:  # fast enough to time properly
-        r.update(job.run())
-    else:
-        r["ctrl_sps"] = r["first_chunk_ctrl_sps"]
-        r["timed_from"] = "first chunk only (slow)"
-    out.write_text(json.dumps(r))
-
-
-def fusion_experiment(args):
-    res = {}
-    for label, flag in (("default_false", None), ("emitters_true", "--xla_cpu_use_fusion_emitters=true")):
-        env = dict(os.environ)
-        flags = " ".join(f for f in env.get("XLA_FLAGS", "").split() if "xla_cpu_use_fusion_emitters" not in f)
-        if flag:
-            flags = (flags + " " + flag).strip()
-        env["XLA_FLAGS"] = flags
-        with tempfile.TemporaryDirectory() as tmp:
-            env["LEPJAX_CACHE_DIR"] = tmp  # fresh cache: real compile times
-            outf = Path(tmp) / "r.json"
-            cmd = [sys.executable, __file__, "--_fusion-child", str(outf), "--steps", str(args.fusion_steps),
-                   "--min-steps", str(args.chunk), "--chunk", str(args.chunk), "--repeats", str(args.repeats),
-                   "--target-s", str(args.target_s)]
-            t0 = time.perf_counter()
-            try:
-                subprocess.run(cmd, env=env, check=True, timeout=args.fusion_timeout)
-            except subprocess.TimeoutExpired:
-                print(f"  fusion {label}: timed out after {args.fusion_timeout:.0f} s", flush=True)
-            r = json.loads(outf.read_text()) if outf.exists() else {"xla_flags": flags}
-            r["wall_s"] = time.perf_counter() - t0
-            if "ctrl_sps" not in r:
-                r["timed_out_s"] = args.fusion_timeout
-                res[label] = r
-                continue
-        res[label] = r
-        print(f"  fusion {label}: {r['ctrl_sps']:.0f} ctrl steps/s, compile {r['compile_s']:.1f} s "
-              f"(XLA_FLAGS={r['xla_flags']!r})", flush=True)
-    f, t = res["default_false"], res["emitters_true"]
-    if "ctrl_sps" in f and "ctrl_sps" in t:
-        res["speed_ratio_false_over_true"] = f["ctrl_sps"] / t["ctrl_sps"]
-        res["compile_ratio_true_over_false"] = t["compile_s"] / f["compile_s"]
-    return res
-
-
 # -- report ---------------------------------------------------------------------------------------------
 def _git_commit():
     from lepjax.io import git_commit  # noqa: PLC0415
@@ -317,13 +245,6 @@ def render(files):
         for r in d["results"]:
             order.setdefault(r["task"], len(order))
         print(markdown(sorted(d["results"], key=lambda r: (order[r["task"]], r["batch"]))))
-        fu = d.get("fusion")
-        if fu:
-            for k in ("default_false", "emitters_true"):
-                v = fu[k]
-                print(f"fusion {k}: " + (f"{v['ctrl_sps']:.0f} ctrl steps/s, lower {v['lower_s']:.1f} s, "
-                                         f"compile {v['compile_s']:.1f} s, wall {v['wall_s']:.0f} s"
-                                         if "ctrl_sps" in v else f"timed out after {v['timed_out_s']} s: {v}"))
         print()
 
 
@@ -366,21 +287,13 @@ def main(argv=None):
                     help="with --compile-workers > 1: start no compile after this many seconds of compiling")
     ap.add_argument("--largest-first", action="store_true",
                     help="compile and run the largest batches first (a time budget then cuts the small ones)")
-    ap.add_argument("--fusion", action=argparse.BooleanOptionalAction, default=None,
-                    help="fusion-emitter experiment (default: on CPU only)")
-    ap.add_argument("--fusion-only", action="store_true", help="run only the fusion-emitter experiment")
-    ap.add_argument("--fusion-steps", type=int, default=50)
-    ap.add_argument("--fusion-timeout", type=float, default=280.0)
     ap.add_argument("--time-budget-s", type=float, default=None,
                     help="skip the remaining runs once this much wall time has passed")
     ap.add_argument("--out", type=str, default=None, help="JSON file")
     ap.add_argument("--render", nargs="+", default=None, metavar="JSON",
                     help="print the Markdown tables of saved result files and exit")
-    ap.add_argument("--_fusion-child", dest="child_out", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
-    if args.child_out:
-        return fusion_child(args)
     if args.render:
         return render(args.render)
 
@@ -414,21 +327,21 @@ def main(argv=None):
     t_start = time.perf_counter()
     results = []
 
-    def save(extra=None):
+    def save():
         if args.out:
-            payload = {"meta": meta, "results": results, **(extra or {})}
+            payload = {"meta": meta, "results": results}
             payload["meta"]["wall_s"] = time.perf_counter() - t_start
             Path(args.out).write_text(json.dumps(payload, indent=1))
 
     # initial states: once per spec at its largest batch, kept on the host, sliced per batch
     cells = []  # (spec, task, start, batch)
-    for spec, task, start in ([] if args.fusion_only else specs):
+    for spec, task, start in specs:
         bs = args.contact_batches if (start == "contact" and args.contact_batches) else batches
         cells += [(spec, task, start, b) for b in bs]
     if args.largest_first:  # stable: tasks stay in the given order within a batch size
         cells.sort(key=lambda c: -c[3])
     host_init = {}
-    for spec, task, start in ([] if args.fusion_only else specs):
+    for spec, task, start in specs:
         bmax = max(c[3] for c in cells if c[0] == spec)
         t0 = time.perf_counter()
         host_init[spec] = init_states(make(task), bmax, start)
@@ -507,22 +420,12 @@ def main(argv=None):
     if args.baseline:
         mj_rollout.shutdown_persistent_pool()
 
-    extra = {}
-    do_fusion = args.fusion_only or (args.fusion if args.fusion is not None else jax.default_backend() == "cpu")
-    if do_fusion:
-        print("fusion-emitter experiment (reach, B=64):", flush=True)
-        extra["fusion"] = fusion_experiment(args)
-    save(extra)
+    save()
     print()
     print(f"device: {meta['device_kind']} ({meta['backend']}), jax {meta['jax']}, mujoco {meta['mujoco']}, "
           f"{meta['cpu_count']} CPUs; C baseline {args.nthread} threads")
     order = {spec: i for i, (spec, _, _) in enumerate(specs)}
     print(markdown(sorted(results, key=lambda r: (order[r["task"]], r["batch"]))))
-    if "speed_ratio_false_over_true" in extra.get("fusion", {}):
-        f = extra["fusion"]
-        print(f"\nfusion emitters (reach, B=64): false {f['default_false']['ctrl_sps']:.0f} vs true "
-              f"{f['emitters_true']['ctrl_sps']:.0f} ctrl steps/s (x{f['speed_ratio_false_over_true']:.1f}); "
-              f"compile false {f['default_false']['compile_s']:.1f}s vs true {f['emitters_true']['compile_s']:.1f}s")
     print(f"total wall {time.perf_counter() - t_start:.0f} s")
 
 
