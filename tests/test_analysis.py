@@ -191,6 +191,77 @@ def test_bootstrap_ci_contains_estimate_and_matches_scipy():
     assert ci.hi - ci.lo == pytest.approx(2 * 1.96 * se, rel=0.15)
 
 
+def test_restricted_mean_batched_rows_match_scipy():
+    rng = np.random.default_rng(11)
+    t = rng.integers(0, 15, size=(6, 40)).astype(float)  # ties, incl. event/censoring ties and t = 0
+    o = rng.random((6, 40)) < 0.6
+    got = A.restricted_mean_batched(t, o, 12.0)
+    for row, (tr, orow) in enumerate(zip(t, o)):
+        sf = _scipy_sf(tr, orow)
+        knots = np.concatenate([[0.0], sf.quantiles[(sf.quantiles > 0) & (sf.quantiles < 12.0)], [12.0]])
+        assert got[row] == pytest.approx(np.sum(np.diff(knots) * sf.evaluate(knots[:-1])), rel=1e-12)
+    with pytest.raises(ValueError, match="same non-empty"):
+        A.restricted_mean_batched(t, o[:, :3], 12.0)
+
+
+def _clustered(rng, k, runs):
+    """k clusters of ``runs`` runs each, shuffled: values (k * runs,), cluster ids (k * runs,)."""
+    c = rng.permutation(np.repeat(np.arange(k), runs))
+    return rng.normal(size=c.size) + 0.3 * c, c
+
+
+def test_cluster_bootstrap_batched_equals_per_resample():
+    rng = np.random.default_rng(5)
+    (x, cx), (y, cy) = _clustered(rng, 7, 3), _clustered(rng, 7, 2)
+    y = np.round(y, 1)  # ties between the methods
+    x[:3] = y[:3]
+    poi = lambda a, b, ca, cb: A.probability_of_improvement(a, b, ca, cb)  # noqa: E731
+    slow = A.cluster_bootstrap_ci((x, y), (cx, cy), poi, n_boot=300, seed=2)
+    fast = A.cluster_bootstrap_ci((x, y), (cx, cy), poi, n_boot=300, seed=2,
+                                  batched=A.probability_of_improvement_clusters)
+    np.testing.assert_array_equal(fast.samples, slow.samples)
+    assert (fast.estimate, fast.lo, fast.hi) == (slow.estimate, slow.lo, slow.hi)
+    assert slow.hi - slow.lo > 0.05  # the resamples vary
+    # RMST ratio of (time, observed) pairs, and the IQM
+    tx = np.column_stack([rng.integers(0, 9, x.size), rng.random(x.size) < 0.7]).astype(float)
+    ty = np.column_stack([rng.integers(0, 9, y.size), rng.random(y.size) < 0.7]).astype(float)
+    def ratio(a, b, ca, cb):
+        return A.restricted_mean(a[:, 0], a[:, 1] > 0.5, 8.0) / A.restricted_mean(b[:, 0], b[:, 1] > 0.5, 8.0)
+
+    def ratios(a, b):  # (B, K, r, 2) each
+        rm = lambda d: A.restricted_mean_batched(d[..., 0].reshape(len(d), -1),  # noqa: E731
+                                                 d[..., 1].reshape(len(d), -1) > 0.5, 8.0)
+        return rm(a) / rm(b)
+
+    slow = A.cluster_bootstrap_ci((tx, ty), (cx, cy), ratio, n_boot=300, seed=3)
+    fast = A.cluster_bootstrap_ci((tx, ty), (cx, cy), ratio, n_boot=300, seed=3, batched=ratios)
+    np.testing.assert_allclose(fast.samples, slow.samples, rtol=1e-13)
+    slow = A.cluster_bootstrap_ci((x,), (cx,), lambda a, c: A.iqm(a), n_boot=300)
+    fast = A.cluster_bootstrap_ci((x,), (cx,), lambda a, c: A.iqm(a), n_boot=300,
+                                  batched=lambda a: A.iqm(a.reshape(len(a), -1), axis=1))
+    np.testing.assert_allclose(fast.samples, slow.samples, rtol=1e-13)
+
+
+def test_cluster_bootstrap_resamples_whole_clusters_and_falls_back():
+    rng = np.random.default_rng(6)
+    x, c = _clustered(rng, 5, 2)
+    x = c.astype(float)  # value = cluster id
+
+    def whole(a):  # every drawn cluster contributes its 2 runs, both of that cluster
+        assert a.shape == (50, 5, 2) and np.all(a[..., 0] == a[..., 1])
+        return a.mean(axis=(1, 2))
+
+    ci = A.cluster_bootstrap_ci((x,), (c,), lambda a, cc: a.mean(), n_boot=50, batched=whole)
+    assert ci.estimate == pytest.approx(2.0) and ci.hi - ci.lo > 0.5
+    uneven = np.append(x, 4.0), np.append(c, 4)  # cluster 4 holds 3 runs: the per-resample path
+
+    def never(a):
+        raise AssertionError("batched statistic called with uneven clusters")
+
+    ci = A.cluster_bootstrap_ci((uneven[0],), (uneven[1],), lambda a, cc: a.mean(), n_boot=50, batched=never)
+    assert ci.samples.shape == (50,)
+
+
 def test_percentile_ci_handles_inf_and_nan_samples():
     smp = np.array([1.0, 2, 3, np.inf, np.inf, np.nan])
     ci = A.percentile_ci(2.0, smp[:, None], alpha=0.5)

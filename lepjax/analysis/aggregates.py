@@ -107,8 +107,15 @@ def stratified_bootstrap_ci(x, strata=None, statistic: Callable = np.mean, n_boo
     return percentile_ci(est, samples, alpha)
 
 
+def _cluster_rows(c: np.ndarray, ids: np.ndarray) -> Optional[np.ndarray]:
+    """(K, r) indices of each cluster's runs (cluster ``ids[k]`` in row k), or None where the
+    clusters hold different numbers of runs."""
+    rows = [np.flatnonzero(c == k) for k in ids]
+    return np.stack(rows) if len({r.size for r in rows}) == 1 else None
+
+
 def cluster_bootstrap_ci(xs, clusters, statistic: Callable, n_boot: int = N_BOOTSTRAP, alpha: float = ALPHA,
-                         seed: int = 0) -> BootstrapCI:
+                         seed: int = 0, batched: Optional[Callable] = None) -> BootstrapCI:
     """Cluster bootstrap percentile CI: the clusters (task instances) are resampled with replacement,
     each draw taking all runs of the chosen clusters, the same draws for every array (paired methods
     run on the same instances). This treats the instances as a sample from the task's distribution,
@@ -117,15 +124,20 @@ def cluster_bootstrap_ci(xs, clusters, statistic: Callable, n_boot: int = N_BOOT
 
     xs: tuple of arrays (R_i, ...) (runs on axis 0); clusters: tuple of (R_i,) int ids, the same id set
     in each. ``statistic(*xs_b, *clusters_b)`` gets the resampled arrays and their cluster ids, the
-    k-th drawn cluster relabelled k (a cluster drawn twice counts as two)."""
+    k-th drawn cluster relabelled k (a cluster drawn twice counts as two).
+    batched: the same statistic for all resamples at once, ``batched(*xs_B) -> (n_boot, ...)`` with
+    ``xs_B[i]`` of shape (n_boot, K, r_i, ...) (resample, k-th drawn cluster of the K, its r_i runs in
+    the order ``statistic`` sees them); used for the resamples when every cluster of array i holds
+    r_i runs (else ``statistic`` is called per resample). The point estimate is always ``statistic``'s.
+    """
     xs = tuple(check_finite(f"x[{i}]", a) for i, a in enumerate(xs))
     cs = tuple(check_strata(c, a.shape[0], f"clusters[{i}]") for i, (a, c) in enumerate(zip(xs, clusters)))
     ids = np.unique(cs[0])
     if any(not np.array_equal(np.unique(c), ids) for c in cs[1:]):
         raise ValueError("cluster_bootstrap_ci: every array needs the same set of cluster ids")
     n_boot = check_count("n_boot", n_boot)
-    rng = np.random.default_rng(seed)
-    members = [{k: np.flatnonzero(c == k) for k in ids} for c in cs]
+    picks = np.random.default_rng(seed).integers(0, ids.size, (n_boot, ids.size))  # (n_boot, K) positions
+    members = [[np.flatnonzero(c == k) for k in ids] for c in cs]
 
     def draw(pick):
         out_x, out_c = [], []
@@ -135,10 +147,13 @@ def cluster_bootstrap_ci(xs, clusters, statistic: Callable, n_boot: int = N_BOOT
             out_c.append(np.concatenate([np.full(len(r), j) for j, r in enumerate(rows)]))
         return out_x + out_c
 
+    layouts = [_cluster_rows(c, ids) for c in cs]
     with np.errstate(divide="ignore", invalid="ignore"):
-        est = statistic(*draw(ids))
-        samples = np.stack([np.asarray(statistic(*draw(ids[rng.integers(0, ids.size, ids.size)])), dtype=float)
-                            for _ in range(n_boot)])
+        est = statistic(*draw(np.arange(ids.size)))
+        if batched is not None and all(r is not None for r in layouts):
+            samples = np.asarray(batched(*(a[r[picks]] for a, r in zip(xs, layouts))), dtype=float)
+        else:
+            samples = np.stack([np.asarray(statistic(*draw(p)), dtype=float) for p in picks])
     return percentile_ci(est, samples, alpha)
 
 
@@ -166,6 +181,18 @@ def probability_of_improvement(x, y, strata_x=None, strata_y=None) -> float:
     if not np.array_equal(ids, np.unique(sb)):
         raise ValueError(f"strata_x ids {ids.tolist()} differ from strata_y ids {np.unique(sb).tolist()}")
     return float(np.mean([_poi_pooled(a[sa == i], b[sb == i]) for i in ids]))
+
+
+def probability_of_improvement_clusters(x, y) -> np.ndarray:
+    """``probability_of_improvement`` with the clusters as strata, for many resamples at once:
+    x (B, K, n), y (B, K, m) (resample, cluster, its runs) -> (B,), the mean over the K clusters of
+    P(X > Y) + 0.5 P(X = Y) within each (``cluster_bootstrap_ci``'s ``batched`` form)."""
+    a, b = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if a.ndim != 3 or b.ndim != 3 or a.shape[:2] != b.shape[:2]:
+        raise ValueError(f"x and y must be (B, K, runs) with the same B and K, got {a.shape} and {b.shape}")
+    xa, yb = a[..., :, None], b[..., None, :]
+    wins = (xa > yb).sum(axis=(-2, -1)) + 0.5 * (xa == yb).sum(axis=(-2, -1))
+    return (wins / (a.shape[-1] * b.shape[-1])).mean(axis=-1)
 
 
 def probability_of_improvement_ci(x, y, strata_x=None, strata_y=None, n_boot: int = N_BOOTSTRAP,

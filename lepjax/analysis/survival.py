@@ -98,13 +98,39 @@ def km_median(times, observed) -> float:
 def restricted_mean(times, observed, tau) -> float:
     """Restricted mean time-to-threshold, integral_0^tau S(t) dt (env steps; = mean of min(T, tau)
     without censoring before tau). S is held flat after the last observation if tau exceeds it, as is
-    usual; choose tau <= the common censoring time (the last grid step) to avoid extrapolating."""
+    usual; choose tau <= the common censoring time (the last grid step) to avoid extrapolating.
+    times (R,), observed (R,): one row of ``restricted_mean_batched``."""
+    t, o = _check_times(times, observed)
+    return float(restricted_mean_batched(t[None], o[None], tau)[0])
+
+
+def restricted_mean_batched(times, observed, tau) -> np.ndarray:
+    """``restricted_mean`` of each row at once: times (B, R) >= 0, observed (B, R) bool -> (B,) env
+    steps (a bootstrap's resamples, ``cluster_bootstrap_ci``'s ``batched`` form). Each row's runs are
+    sorted by time, events before censorings at ties; the product-limit factor 1 - d / n of a tied
+    group sits on its last run, so S is ``kaplan_meier``'s, factor for factor."""
+    t, o = np.asarray(times, dtype=float), np.asarray(observed, dtype=bool)
+    if t.ndim != 2 or o.shape != t.shape or t.size == 0:
+        raise ValueError(f"times and observed must be the same non-empty (B, R), got {t.shape} and {o.shape}")
+    if not np.all(np.isfinite(t)) or np.any(t < 0):
+        raise ValueError("times must be finite and >= 0 (env steps)")
     tau = float(tau)
     if not np.isfinite(tau) or tau <= 0:
         raise ValueError(f"tau must be finite and > 0, got {tau}")
-    km = kaplan_meier(times, observed)
-    knots = np.concatenate([[0.0], km.times[(km.times > 0) & (km.times < tau)], [tau]])
-    return float(np.sum(np.diff(knots) * survival_at(km, knots[:-1])))
+    order = np.lexsort((~o, t), axis=-1)
+    t, o = np.take_along_axis(t, order, -1), np.take_along_axis(o, order, -1)
+    n_runs = t.shape[1]
+    pos = np.broadcast_to(np.arange(n_runs), t.shape)
+    new_time = np.concatenate([np.ones_like(t[:, :1], bool), t[:, 1:] != t[:, :-1]], axis=1)
+    last_of_time = np.concatenate([t[:, 1:] != t[:, :-1], np.ones_like(t[:, :1], bool)], axis=1)
+    first = np.maximum.accumulate(np.where(new_time, pos, 0), axis=1)  # first run of each run's time
+    events_before = np.cumsum(o, axis=1) - o  # events strictly before each run in its row
+    events = np.cumsum(o, axis=1) - np.take_along_axis(events_before, first, 1)  # events of its time so far
+    factor = np.where(last_of_time, 1.0 - events / (n_runs - first), 1.0)
+    surv = np.cumprod(factor, axis=1)
+    clipped = np.minimum(t, tau)
+    widths = np.diff(np.concatenate([np.zeros_like(t[:, :1]), clipped, np.full_like(t[:, :1], tau)], axis=1))
+    return np.sum(widths * np.concatenate([np.ones_like(t[:, :1]), surv], axis=1), axis=1)
 
 
 STATS = ("rmst", "median")

@@ -130,10 +130,16 @@ def compare(steps, base, new, thr: float, seed: int = 0) -> dict:
         rb, rn = (A.restricted_mean(d[:, 0], d[:, 1] > 0.5, tau) for d in (db, dn))
         return np.float64(rb) / np.float64(rn)
 
-    sp = A.cluster_bootstrap_ci(data, (base[1], new[1]), ratio, N_BOOT, seed=seed)
+    def ratios(db, dn):  # (B, K, r, 2) each: all resamples at once
+        rb, rn = (A.restricted_mean_batched(d[..., 0].reshape(len(d), -1), d[..., 1].reshape(len(d), -1) > 0.5, tau)
+                  for d in (db, dn))
+        return rb / rn
+
+    sp = A.cluster_bootstrap_ci(data, (base[1], new[1]), ratio, N_BOOT, seed=seed, batched=ratios)
     fx, fy = A.final_returns(new[0]), A.final_returns(base[0])
     poi = A.cluster_bootstrap_ci((fx, fy), (new[1], base[1]),
-                                 lambda x, y, cx, cy: A.probability_of_improvement(x, y, cx, cy), N_BOOT, seed=seed)
+                                 lambda x, y, cx, cy: A.probability_of_improvement(x, y, cx, cy), N_BOOT, seed=seed,
+                                 batched=A.probability_of_improvement_clusters)
     pick = lambda ci: {f: float(getattr(ci, f)) for f in ("estimate", "lo", "hi")}  # noqa: E731
     return {"speedup_rmst": pick(sp), "prob_improvement_final": pick(poi)}
 
@@ -158,7 +164,8 @@ def statistics(steps, meths: dict, thr: float, seed: int = 0) -> dict:
     for label, (curve, strata) in meths.items():
         times, obs = A.time_to_threshold(steps, curve, thr)
         final = A.final_returns(curve)
-        iq = A.cluster_bootstrap_ci((final,), (strata,), lambda x, c: A.iqm(x), N_BOOT, seed=seed)
+        iq = A.cluster_bootstrap_ci((final,), (strata,), lambda x, c: A.iqm(x), N_BOOT, seed=seed,
+                                    batched=lambda x: A.iqm(x.reshape(len(x), -1), axis=1))
         rows[label] = {
             "runs": int(curve.shape[0]), "instances": int(len(np.unique(strata))),
             "mean_curve_crossing": A.mean_curve_crossing(steps, curve, thr),
