@@ -37,8 +37,10 @@ GPU_COST = {
     "compile_s": 60.0,  # a DDPG unit's programs, cold, --xla_gpu_autotune_level=0 (paper units: 57 / 55 s H100, 45 s H200)
     # parameter noise's programs (the perturbed actor copies, the stddev's adaptation) against Gaussian
     # noise's: train chunk 79.3 against 69.5 s compiled in one process on the H100
-    # (experiments/results/gpu/profile_param_noise_h100_2026-12-23); paper3 param_noise.0 waited 73 s
-    "param_noise_compile_factor": 1.14,
+    # (experiments/results/gpu/profile_param_noise_h100_2026-12-23); paper3 param_noise.0 / .1 waited
+    # 73 / 74 s (H100), param_noise.2 109 s (H200, fresh machine, alone; campaign_h200_2026-12-24_s29):
+    # the factor covers the slowest within the model's 15 % (1.14 covered the H100's)
+    "param_noise_compile_factor": 1.58,
     "ppo_compile_s": 82.0,  # a PPO unit's programs, cold (H200: paper ppo 36 s with default flags, paper3 more_ppo 82 s with autotuning off)
 }
 
