@@ -363,9 +363,9 @@ def main(argv=None):
     if not os.environ.get("LEPJAX_CACHE_DIR"):  # compiled programs are kept between invocations
         _config.enable_cache(_config.DEFAULT_CLI_CACHE)
     prog = f"lepjax {args.cmd}"
-    from lepjax.io import git_commit
+    from lepjax.io import git_commit, source_digest
 
-    git_commit()  # the commit every record of this run names: the code as it was at the start
+    git_commit(), source_digest()  # what every record of this run names: the code as it was at the start
     try:
         return HANDLERS[args.cmd](args)
     except KeyboardInterrupt:

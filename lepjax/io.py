@@ -11,6 +11,7 @@
 import contextlib
 import datetime
 import functools
+import hashlib
 import json
 import os
 import platform
@@ -182,6 +183,44 @@ def git_commit() -> str:
         return "unknown"
 
 
+SOURCE_DIRS = ("lepjax", "robots")  # what a run executes: the package and the robot model
+
+
+def is_source_file(rel: str) -> bool:
+    """A file under ``SOURCE_DIRS`` that ``source_digest`` covers (not a bytecode cache)."""
+    parts = rel.split("/")
+    return (parts[0] in SOURCE_DIRS and "__pycache__" not in parts and not rel.endswith(".pyc")
+            and not any(q.endswith(".egg-info") for q in parts))
+
+
+def digest_of_blobs(entries) -> str:
+    """16 hex digits over sorted ``(path, git blob id)`` pairs: ``source_digest`` of a working tree, or
+    of a commit from ``git ls-tree -r`` (``experiments/device/which_commit.py``)."""
+    lines = sorted(f"{rel} {blob}\n" for rel, blob in entries if is_source_file(rel))
+    return hashlib.sha256("".join(lines).encode()).hexdigest()[:16]
+
+
+def tree_digest(root) -> str:
+    """``digest_of_blobs`` of the files under ``SOURCE_DIRS`` of the folder ``root``, read from disk."""
+    root, entries = Path(root), []
+    for d in SOURCE_DIRS:
+        for f in sorted((root / d).rglob("*")):
+            rel = f.relative_to(root).as_posix()
+            if f.is_file() and is_source_file(rel):
+                data = f.read_bytes()
+                entries.append((rel, hashlib.sha1(b"blob %d\0" % len(data) + data).hexdigest()))
+    return digest_of_blobs(entries)
+
+
+@functools.lru_cache(maxsize=1)
+def source_digest() -> str:
+    """The code this process runs (``tree_digest`` of this checkout), computed from the files
+    themselves: the same in every copy of one commit, also where a copy's ``.git`` is stale (a GPU
+    machine's copy of the working tree names the session's first commit and calls later commits
+    "-dirty"), so a record's code can be matched to a commit. Read once per process, as ``git_commit``."""
+    return tree_digest(Path(__file__).resolve().parents[1])
+
+
 def run_metadata(config: dict, with_time: bool = True) -> dict:
     """Config plus everything needed to reproduce a run: versions, device, git commit, and (left out with
     ``with_time=False``, for data files that should regenerate byte for byte) the time (UTC) and XLA_FLAGS."""
@@ -194,6 +233,7 @@ def run_metadata(config: dict, with_time: bool = True) -> dict:
         "config": json.loads(json.dumps(config, default=str)),
         "lepjax": lepjax.__version__,
         "git_commit": git_commit(),
+        "source_digest": source_digest(),
         "jax": jax.__version__,
         "mujoco": mujoco.__version__,
         "device": str(jax.devices()[0].device_kind),
