@@ -31,11 +31,15 @@ def _call(mode, results, out, gpu_dir, call_s, budget="900", **env_extra):
 
 def test_start_collect_unpack_complete_the_campaign_here(tmp_path):
     results, gpu = tmp_path / "results", tmp_path / "gpu"
+    probe = ('echo probe ran; echo $((6 * 7)); '
+             'while kill -0 "$(cat "$WORKER_PID_FILE")" 2>/dev/null; do sleep 1; done; '
+             'sleep 3; echo after the worker > "$PROBE_OUT/after.txt"')  # beside the worker, then after it
     first = _call("start", results, tmp_path / "out1", gpu, call_s=0,  # returns while the worker trains
-                  PROBE="echo probe ran; echo $((6 * 7))")  # a command beside the worker
+                  PROBE=probe)
     assert "worker started" in first and "probe started" in first
-    second = _call("collect", results, tmp_path / "out2", gpu, call_s=1100)
-    assert "worker finished" in second, second[-2000:]
+    second = _call("collect", results, tmp_path / "out2", gpu, call_s=1100, PROBE_WAIT="1")
+    assert "worker finished" in second and "probe finished" in second, second[-2000:]
+    assert (tmp_path / "out2" / "probe_after.txt").read_text() == "after the worker\n"  # waited for, back
     archives = sorted(p.name for p in tmp_path.glob("out*/*.tar.gz"))
     units = [u.name for u in campaign.plan(TINY3)]
     assert archives == sorted(f"{u}.tar.gz" for u in units)  # each unit sent once, in one call or the other
@@ -140,3 +144,74 @@ def test_slim_wheels_drops_the_viewer_and_test_data_and_their_record_lines(tmp_p
         assert all(z.read(n) == d for n, d in kept.items())
         assert {line.split(",")[0] for line in z.read(record).decode().splitlines()} == names
     assert untouched.read_bytes() == before
+
+
+def test_which_commit_matches_a_record_to_the_commit_its_code_came_from(tmp_path):
+    """A small repo with lepjax/ and robots/: the working tree's digest (what a record names) equals
+    its commit's (from git's blob ids), ignores bytecode caches and changes with one byte of code;
+    which_commit.py finds the commit, and says "none" for code that was never committed."""
+    from lepjax import io as lio
+    sys.path.insert(0, str(DEVICE))
+    try:
+        import which_commit
+    finally:
+        sys.path.remove(str(DEVICE))
+    repo = tmp_path / "repo"
+    for rel, text in {"lepjax/a.py": "x = 1\n", "lepjax/sub/b.py": "y = 2\n", "robots/kuka_lwr/m.xml": "<mujoco/>\n",
+                      "README.md": "not code\n"}.items():
+        (repo / rel).parent.mkdir(parents=True, exist_ok=True)
+        (repo / rel).write_text(text)
+    git = lambda *a: subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *a], cwd=repo,  # noqa: E731
+                                    check=True, capture_output=True, text=True).stdout
+    git("init", "-q")
+    git("add", ".")
+    git("commit", "-q", "-m", "one")
+    first = git("rev-parse", "HEAD").strip()
+    (repo / "lepjax" / "__pycache__").mkdir()
+    (repo / "lepjax" / "__pycache__" / "a.cpython-312.pyc").write_bytes(b"\0cache")
+    digest = lio.tree_digest(repo)
+    assert digest == which_commit.commit_digest(first, repo=repo)  # bytecode is not code
+    (repo / "README.md").write_text("still not code\n")
+    assert lio.tree_digest(repo) == digest
+    (repo / "lepjax" / "a.py").write_text("x = 2\n")
+    changed = lio.tree_digest(repo)
+    assert changed != digest
+    git("commit", "-q", "-am", "two")
+    assert which_commit.commit_digest("HEAD", repo=repo) == changed
+    # the script against this repo's history: a record of the first commit's code, one never committed
+    records = []
+    for name, d in (("old", digest), ("new", "0" * 16)):
+        records.append(tmp_path / f"{name}.json")
+        records[-1].write_text(json.dumps({"git_commit": "stale-dirty", "source_digest": d}))
+    proc = subprocess.run([sys.executable, str(DEVICE / "which_commit.py"), "--repo", str(repo), *map(str, records)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 1, proc.stderr  # one record matched no commit
+    old, new = proc.stdout.splitlines()
+    assert old.endswith(first[:12]) and "none in the last 2 commits" in new
+    assert lio.source_digest() == lio.tree_digest(REPO)  # this checkout's, as records name it
+
+
+def test_profile_after_worker_compiles_beside_it_then_profiles_once_it_exits(tmp_path):
+    """The PROBE that profiles on the window's machine: compile-only at once, the timed and traced run
+    only after the worker's pid is gone, both with the given cases and their files in PROBE_OUT (a stub
+    python3 records the calls)."""
+    stub = tmp_path / "bin" / "python3"
+    stub.parent.mkdir()
+    calls = tmp_path / "calls.txt"
+    stub.write_text(f'#!/bin/bash\necho "$(date +%s.%N) $*" >> {calls}\n')
+    stub.chmod(0o755)
+    worker = subprocess.Popen(["sleep", "3"])
+    (tmp_path / "worker.pid").write_text(str(worker.pid))
+    env = dict(os.environ, PATH=f"{stub.parent}{os.pathsep}{os.environ['PATH']}", LIMIT_S="100",
+               WORKER_PID_FILE=str(tmp_path / "worker.pid"), PROBE_OUT=str(tmp_path / "probe_out"))
+    proc = subprocess.Popen(["bash", str(REPO / "experiments" / "bench" / "profile_after_worker.sh"), "--cases",
+                             "ddpg:2:2:1", "--cycles", "1"], cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
+    worker.wait()
+    out, _ = proc.communicate(timeout=60)
+    first, second = calls.read_text().splitlines()
+    assert "--compile-only" in first and f"--out {tmp_path}/probe_out/kernels.json" in first
+    assert "--trace" in second and "--time-budget-s 60" in second
+    assert f"--out {tmp_path}/probe_out/profile.json" in second
+    assert all("--cases ddpg:2:2:1 --cycles 1" in c for c in (first, second))
+    assert float(second.split()[0]) - float(first.split()[0]) > 2.0  # the profile waited for the worker
+    assert "worker exited" in out and proc.returncode == 0

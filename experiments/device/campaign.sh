@@ -25,15 +25,17 @@
 # runs/gpu), GPU_CACHE (the carried cache parts, default .gpu_cache), SET (CampaignConfig overrides for
 # --set, e.g. "figures=fig3"), ONLY (start: the units to run, in this order, e.g. "noise.0 noise.1
 # lep1_ddpg": those whose programs the carried cache holds first, while the others compile ahead), PROBE
-# (start: a shell command run detached beside the worker, e.g. a bench_compile.py timing), LEPJAX_CACHE_DIR
-# (default .jax_cache). Every call brings back the probe's output so far as $OUT/probe.log and the
-# worker's as $OUT/worker.log. tests/test_device_scripts.py runs start / collect / unpack on the CPU with
-# the tiny preset.
+# (start: a shell command run detached beside the worker, e.g. a bench_compile.py timing; it sees
+# WORKER_PID_FILE, to wait for the worker, and PROBE_OUT, a folder whose files come back as
+# $OUT/probe_<name>: experiments/bench/profile_after_worker.sh), PROBE_WAIT (collect: 1 = also wait for
+# the probe to exit), LEPJAX_CACHE_DIR (default .jax_cache). Every call brings back the probe's output
+# so far as $OUT/probe.log and the worker's as $OUT/worker.log. tests/test_device_scripts.py runs
+# start / collect / unpack on the CPU with the tiny preset.
 MODE=${1:?start, collect or cache}; RESULTS=${2:?results folder}; PRESET=${3:-paper}; BUDGET=${4:-1500}
 CALL_S=${CALL_S:-560}; GPU_DIR=${GPU_DIR:-runs/gpu}; GPU_CACHE=${GPU_CACHE:-.gpu_cache}; OUT=${OUT:?the folder whose files come back}
 T0=$(date +%s)
 WORK=$GPU_DIR/$(basename "$RESULTS"); LOG=$GPU_DIR/worker.log; SENT=$GPU_DIR/sent.txt; PID=$GPU_DIR/worker.pid
-PROBE_LOG=$GPU_DIR/probe.log
+PROBE_LOG=$GPU_DIR/probe.log; PROBE_PID=$GPU_DIR/probe.pid; export WORKER_PID_FILE=$PID PROBE_OUT=$GPU_DIR/probe_out
 SET_ARGS=(); [ -n "$SET" ] && SET_ARGS=(--set $SET)
 ONLY_ARGS=(); [ -n "$ONLY" ] && ONLY_ARGS=(--only $ONLY)
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false LEPJAX_CACHE_DIR=${LEPJAX_CACHE_DIR:-$PWD/.jax_cache}
@@ -51,7 +53,9 @@ if [ "$MODE" = start ]; then
   echo $! > "$PID"
   echo "worker started: pid $(cat "$PID"), budget $BUDGET s"
   if [ -n "$PROBE" ]; then
+    mkdir -p "$PROBE_OUT"
     setsid nohup bash -c "$PROBE" > "$PROBE_LOG" 2>&1 < /dev/null &
+    echo $! > "$PROBE_PID"
     echo "probe started: pid $!"
   fi
 fi
@@ -62,6 +66,7 @@ if [ "$MODE" = cache ]; then
   exit 0
 fi
 pack() {  # every finished unit not sent yet -> $OUT/<unit>.tar.gz (8 files at most per call)
+  rm -f "$OUT"/probe_*  # copied again below, after the units, which come first
   [ -e "$PROBE_LOG" ] && cp "$PROBE_LOG" "$OUT/probe.log"  # the probe's and the worker's output so far,
   [ -e "$LOG" ] && grep -v -i warn "$LOG" | tail -c 4M > "$OUT/worker.log"  # with every call
   local n=$(ls "$OUT" 2>/dev/null | wc -l)
@@ -77,15 +82,20 @@ pack() {  # every finished unit not sent yet -> $OUT/<unit>.tar.gz (8 files at m
     tar -czf "$OUT/$u.tar.gz" -C "$WORK/units" "$u" && echo "$u" >> "$SENT" && n=$((n + 1))
     echo "packed $u ($(du -h "$OUT/$u.tar.gz" | cut -f1))"
   done
+  for f in "$PROBE_OUT"/*; do  # the probe's files as they are now, after the units (small: a profile's JSON)
+    [ -f "$f" ] && [ "$n" -lt 8 ] && cp "$f" "$OUT/probe_$(basename "$f")" && n=$((n + 1))
+  done
 }
 alive() { [ -e "$PID" ] && kill -0 "$(cat "$PID")" 2>/dev/null; }
+probing() { [ -e "$PROBE_PID" ] && kill -0 "$(cat "$PROBE_PID")" 2>/dev/null; }
 while [ $(( $(date +%s) - T0 )) -lt "$CALL_S" ]; do
   pack
-  alive || break
+  alive || { [ "$PROBE_WAIT" = 1 ] && probing; } || break
   sleep 10
 done
 pack
 grep -v -i "warp" "$LOG" | tail -25
 alive && echo "worker still running (pid $(cat "$PID")): call collect at once" || echo "worker finished"
+[ -e "$PROBE_PID" ] && { probing && echo "probe still running (PROBE_WAIT=1 collect waits for it)" || echo "probe finished"; }
 python3 -m lepjax.cli campaign status "$WORK" --preset "$PRESET" "${SET_ARGS[@]}" 2>&1 | grep -v -i warp | tail -30
 echo "call $(( $(date +%s) - T0 )) s"
