@@ -107,13 +107,6 @@ def stratified_bootstrap_ci(x, strata=None, statistic: Callable = np.mean, n_boo
     return percentile_ci(est, samples, alpha)
 
 
-def _cluster_rows(c: np.ndarray, ids: np.ndarray) -> Optional[np.ndarray]:
-    """(K, r) indices of each cluster's runs (cluster ``ids[k]`` in row k), or None where the
-    clusters hold different numbers of runs."""
-    rows = [np.flatnonzero(c == k) for k in ids]
-    return np.stack(rows) if len({r.size for r in rows}) == 1 else None
-
-
 def cluster_bootstrap_ci(xs, clusters, statistic: Callable, n_boot: int = N_BOOTSTRAP, alpha: float = ALPHA,
                          seed: int = 0, batched: Optional[Callable] = None) -> BootstrapCI:
     """Cluster bootstrap percentile CI: the clusters (task instances) are resampled with replacement,
@@ -147,7 +140,7 @@ def cluster_bootstrap_ci(xs, clusters, statistic: Callable, n_boot: int = N_BOOT
             out_c.append(np.concatenate([np.full(len(r), j) for j, r in enumerate(rows)]))
         return out_x + out_c
 
-    layouts = [_cluster_rows(c, ids) for c in cs]
+    layouts = [np.stack(m) if len({r.size for r in m}) == 1 else None for m in members]  # (K, r) where even
     with np.errstate(divide="ignore", invalid="ignore"):
         est = statistic(*draw(np.arange(ids.size)))
         if batched is not None and all(r is not None for r in layouts):

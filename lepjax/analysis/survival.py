@@ -124,8 +124,8 @@ def restricted_mean_batched(times, observed, tau) -> np.ndarray:
     new_time = np.concatenate([np.ones_like(t[:, :1], bool), t[:, 1:] != t[:, :-1]], axis=1)
     last_of_time = np.concatenate([t[:, 1:] != t[:, :-1], np.ones_like(t[:, :1], bool)], axis=1)
     first = np.maximum.accumulate(np.where(new_time, pos, 0), axis=1)  # first run of each run's time
-    events_before = np.cumsum(o, axis=1) - o  # events strictly before each run in its row
-    events = np.cumsum(o, axis=1) - np.take_along_axis(events_before, first, 1)  # events of its time so far
+    events_to = np.cumsum(o, axis=1)  # events up to and including each run in its row
+    events = events_to - np.take_along_axis(events_to - o, first, 1)  # events of its time so far
     factor = np.where(last_of_time, 1.0 - events / (n_runs - first), 1.0)
     surv = np.cumprod(factor, axis=1)
     clipped = np.minimum(t, tau)
