@@ -289,6 +289,53 @@ def test_status_table_gives_the_estimated_minutes_left_beside_the_total():
                     f"{left:.0f} of them left")
 
 
+def test_the_cost_breakdown_sums_to_each_estimate_and_prices_the_levers(tmp_path, capsys):
+    """``costs.unit_breakdown_s``: every unit of the committed paper3 plan split into ``COST_PARTS`` that
+    sum to its estimate, each part where it belongs (an LEP unit all "lep", PPO no gradient steps of
+    DDPG's, DDPG + LEP its LSTM, the Lillicrap lanes their own rates); 64 envs per lane at the same
+    gradient ratio divide the env steps' floor by 4 and leave the gradient steps; ``lepjax campaign
+    status``'s line adds up to the table's total."""
+    from lepjax.experiments.campaign_cli import cost_parts_line
+
+    root = "experiments/results/paper"
+    cfg = campaign.resolve_config(root, "paper3", ["fallback_unsolved=lep2"])
+    g = costs.GPU_COST
+    for u in campaign.plan(cfg):
+        b = costs.unit_breakdown_s(cfg, u)
+        assert tuple(b) == costs.COST_PARTS and min(b.values()) >= 0, (u.name, b)
+        assert sum(b.values()) == pytest.approx(u.est_s, rel=1e-12), u.name
+        nonzero = {k for k, v in b.items() if v > 0}
+        if u.kind == "lep":
+            assert nonzero == {"lep"}, u.name
+        elif u.program == "ppo":
+            assert nonzero == {"compile", "env_floor", "env_per_env", "eval", "ppo_update"}, u.name
+        else:
+            assert {"grad_floor", "grad_per_lane"} <= nonzero and "ppo_update" not in nonzero, u.name
+            assert ("lstm" in nonzero) == (u.program == "lep"), u.name
+            key = "lillicrap_grad_s" if u.agent_preset == "lillicrap" else "grad_s"
+            n_grad = cfg.total_steps / (100 * cfg.ddpg_num_envs) * cfg.ddpg_train_steps
+            assert b["grad_per_lane"] == pytest.approx(n_grad * len(u.lanes) * g[key + "_per_lane"]), u.name
+    base = configs.preset("paper")
+    wide = configs.with_overrides(base, ["ddpg_num_envs=64", "ddpg_train_steps=800"])
+    b16, b64 = (costs.breakdown_s(c, "train", "noise", 364, c.total_steps) for c in (base, wide))
+    assert b64["env_floor"] == pytest.approx(b16["env_floor"] / 4)
+    assert b64["env_per_env"] == pytest.approx(b16["env_per_env"])  # the same env steps, 4x as wide
+    assert (b64["grad_floor"], b64["grad_per_lane"]) == pytest.approx((b16["grad_floor"], b16["grad_per_lane"]))
+    rows = campaign.status(root, cfg)
+    line = cost_parts_line(cfg, rows)
+    head = "estimated H100 minutes by part (in all / left): "
+    assert line.startswith(head)
+    pairs = [part.rsplit(" ", 3)[1::2] for part in line[len(head):].split(", ")]
+    in_all, left = (sum(float(p[i]) for p in pairs) for i in (0, 1))
+    assert in_all == pytest.approx(sum(r["est_s"] for r in rows) / 60, abs=0.05 * len(pairs))
+    assert left == pytest.approx(sum(r["est_s"] for r in rows if r["state"] != "done") / 60, abs=0.05 * len(pairs))
+    assert 0 < left < in_all
+    from lepjax import cli
+
+    assert cli.main(["campaign", "plan", str(tmp_path / "fresh"), "--preset", "tiny"]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1].startswith(head)
+
+
 @pytest.mark.slow  # two tiny DDPG train chunks traced: about 1 min of CPU
 def test_units_alike_in_lanes_and_tasks_lower_to_one_program(tmp_path):
     """Two train units with as many lanes of one method and the same tasks (here: ``tiny`` fig 3's

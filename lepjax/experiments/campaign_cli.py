@@ -26,6 +26,29 @@ def add_parser(sub, formatter=None, preset_help: str = "") -> None:
     c.add_argument("--json", default=None, help="plan / status: also write the rows to this JSON file")
 
 
+COST_PART_NAMES = {"compile": "compilation", "env_floor": "env steps' floor", "env_per_env": "env steps per env",
+                   "lstm": "LEP's LSTM", "grad_floor": "gradient steps' floor", "grad_per_lane": "gradient steps per lane",
+                   "eval": "evaluation", "ppo_update": "PPO updates", "lep": "LEP units"}
+"""How ``cost_parts_line`` names ``costs.COST_PARTS``."""
+
+
+def cost_parts_line(config, rows) -> str:
+    """Where the plan's estimated H100 minutes go (``costs.unit_breakdown_s``), in all and for the units not
+    done, largest first: the levers a faster campaign would pull."""
+    from lepjax.experiments import costs  # noqa: PLC0415
+    from lepjax.experiments.campaign import plan  # noqa: PLC0415
+
+    state = {r["name"]: r["state"] for r in rows}
+    total, left = dict.fromkeys(costs.COST_PARTS, 0.0), dict.fromkeys(costs.COST_PARTS, 0.0)
+    for u in plan(config):
+        for k, v in costs.unit_breakdown_s(config, u).items():
+            total[k] += v
+            left[k] += v * (state.get(u.name) != "done")
+    parts = [f"{COST_PART_NAMES[k]} {total[k] / 60:.1f} / {left[k] / 60:.1f}"
+             for k in sorted(total, key=lambda k: -total[k]) if total[k] > 0]
+    return "estimated H100 minutes by part (in all / left): " + ", ".join(parts)
+
+
 def main(args) -> int:
     from lepjax.experiments.campaign import folders, plan, replan, resolve_config, run, status, status_table  # noqa: PLC0415
     from lepjax.runtime import records  # noqa: PLC0415
@@ -36,9 +59,11 @@ def main(args) -> int:
                  "est_s": u.est_s, "digest": u.digest, "state": ""} for u in plan(config)]
         print(f"campaign {config.preset}: {len(rows)} units")
         print(status_table(rows))
+        print(cost_parts_line(config, rows))
     elif args.action == "status":
         rows = status(args.results, config)
         print(status_table(rows))
+        print(cost_parts_line(config, rows))
     elif args.action == "replan":
         changed = replan(args.results, config)
         for pool, (a, b) in changed.items():

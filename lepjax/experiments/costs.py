@@ -8,6 +8,7 @@
 """
 from lepjax import replay
 from lepjax.experiments import configs as K
+from lepjax.experiments import lanes as LN
 
 GPU_COST = {
     # one control step of B envs costs env_floor_s + B * env_s_per_ctrl (least squares, relative
@@ -62,26 +63,59 @@ def lep_estimate_s(config: K.CampaignConfig, together: bool = True) -> float:
     return g["lep_data_s"] + sum(g["lep_compile_s"] + config.lep_steps * h * g["lep_step_s_per_h"] for h in fits)
 
 
+COST_PARTS = ("compile", "env_floor", "env_per_env", "lstm", "grad_floor", "grad_per_lane", "eval", "ppo_update",
+              "lep")
+"""The parts of an estimate (``breakdown_s``), seconds on one H100: compilation; the env steps' floor
+(``env_floor_s`` per sequential control step) and their part that grows with the batch (``env_s_per_ctrl``
+per env); the LSTM of DDPG + LEP; the DDPG gradient steps' floor and their part that grows with the
+lanes; the evaluation episodes; PPO's minibatch updates; an LEP unit's data and fits."""
+
+
+def breakdown_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, steps: int,
+                compile_included: bool = True, agent: str = "baselines") -> dict:
+    """``estimate_s`` by ``COST_PARTS`` (each key present, seconds; their sum is the estimate): which
+    lever a unit's time waits on."""
+    g = GPU_COST
+    out = dict.fromkeys(COST_PARTS, 0.0)
+    if kind == "lep":
+        out["lep"] = lep_estimate_s(config)
+        return out
+    E = config.ppo_num_envs if program == "ppo" else config.ddpg_num_envs
+    n_env = steps / E
+    out["compile"] = compile_s(program) * compile_included
+    out["env_floor"] = n_env * g["env_floor_s"]
+    out["env_per_env"] = n_env * n_lanes * E * g["env_s_per_ctrl"]
+    n_evals = steps / config.eval_every
+    out["eval"] = n_evals * 500 * (g["env_floor_s"] + n_lanes * config.eval_episodes * g["env_s_per_ctrl"])
+    if program == "ppo":
+        updates = steps / (config.ppo_n_steps * E)
+        out["ppo_update"] = updates * config.ppo_epochs * config.ppo_minibatches * g["ppo_grad_s"]
+        return out
+    if program == "lep":
+        out["lstm"] = (out["env_floor"] + out["env_per_env"]) * (g["lstm_factor"] - 1.0)
+    key = "lillicrap_grad_s" if agent == "lillicrap" else "grad_s"
+    n_grad = steps / (100 * E) * config.ddpg_train_steps
+    out["grad_floor"] = n_grad * g[key]
+    out["grad_per_lane"] = n_grad * n_lanes * g[key + "_per_lane"]
+    return out
+
+
 def estimate_s(config: K.CampaignConfig, kind: str, program: str, n_lanes: int, steps: int,
                compile_included: bool = True, agent: str = "baselines") -> float:
     """Estimated seconds of a unit on one H100, compilation included unless not ``compile_included``
     (a unit whose programs were compiled ahead, while another one trained), its lanes trained with
-    the ``agent`` preset (``GPU_COST``)."""
-    g = GPU_COST
-    if kind == "lep":
-        return lep_estimate_s(config)
-    E = config.ppo_num_envs if program == "ppo" else config.ddpg_num_envs
-    t_env = lambda b: g["env_floor_s"] + b * g["env_s_per_ctrl"]  # noqa: E731
-    n_env = steps / E
-    evals = (steps / config.eval_every) * 500 * t_env(n_lanes * config.eval_episodes)
-    if program == "ppo":
-        updates = steps / (config.ppo_n_steps * E)
-        grad = updates * config.ppo_epochs * config.ppo_minibatches * g["ppo_grad_s"]
-        return compile_s(program) * compile_included + n_env * t_env(n_lanes * E) + grad + evals
-    key = "lillicrap_grad_s" if agent == "lillicrap" else "grad_s"
-    grad = steps / (100 * E) * config.ddpg_train_steps * (g[key] + n_lanes * g[key + "_per_lane"])
-    env = n_env * t_env(n_lanes * E) * (g["lstm_factor"] if program == "lep" else 1.0)
-    return compile_s(program) * compile_included + env + grad + evals
+    the ``agent`` preset (``GPU_COST``): the sum of ``breakdown_s``."""
+    return sum(breakdown_s(config, kind, program, n_lanes, steps, compile_included, agent).values())
+
+
+def unit_breakdown_s(config: K.CampaignConfig, unit) -> dict:
+    """``breakdown_s`` of a planned unit (``units.Unit``): its lanes' steps and agent preset."""
+    if unit.kind == "lep":
+        return breakdown_s(config, "lep", unit.program, 0, 0)
+    steps = {LN.steps_of(config, ln) for ln in unit.lanes}
+    if len(steps) != 1:
+        raise ValueError(f"costs: unit {unit.name} mixes lanes of {sorted(steps)} steps; a plan's units hold one pool each")
+    return breakdown_s(config, "train", unit.program, len(unit.lanes), steps.pop(), agent=unit.agent_preset or "baselines")
 
 
 def compile_s(program: str) -> float:
@@ -113,4 +147,5 @@ def max_lanes(config: K.CampaignConfig, program: str, steps: int, agent: str = "
     return max(lo, 1)
 
 
-__all__ = ["GPU_COST", "bytes_per_lane", "lep_estimate_s", "estimate_s", "compile_s", "memory_lanes", "max_lanes"]
+__all__ = ["GPU_COST", "COST_PARTS", "bytes_per_lane", "lep_estimate_s", "breakdown_s", "estimate_s", "unit_breakdown_s",
+           "compile_s", "memory_lanes", "max_lanes"]
