@@ -6,8 +6,8 @@ pilots) beside the same lanes of the base campaign, lane by lane, and write ``<f
 A lane is the same run in both folders but for the changed fields: the same training key, task
 instance, method and value (``lanes.Lane``). Per lane: the final and the best normalised return and
 the env steps of the first evaluation at the threshold, in each folder; per (figure, method, value):
-the runs, how many reached the threshold at all, and the mean final return with the mean of the
-per-lane differences. The fields that differ are read from the two ``campaign.json`` files.
+the runs, how many reached the threshold at all, the mean final and best returns, and the mean of
+the per-lane final differences with its standard error (the paired s.e., std / sqrt(n), ddof 1). The fields that differ are read from the two ``campaign.json`` files.
 """
 import argparse
 import sys
@@ -51,8 +51,8 @@ def compare(folder, base, preset: str = "paper") -> str:
             bc, bj = base_runs[ln]
             thr = float(curves["threshold"][j])
             new, old = np.asarray(curves["curve_normalised"][j]), np.asarray(bc["curve_normalised"][bj])
-            rows.append(f"| {ln.fig} | {ln.method} | {ln.value:g} | {ln.instance} | {old[-1]:.3f} | {new[-1]:.3f} | "
-                        f"{old.max():.3f} | {new.max():.3f} | {_first(old, steps, thr)} | {_first(new, steps, thr)} |")
+            rows.append(((ln.fig, ln.method, ln.value, ln.instance, ln.seed), f"| {ln.fig} | {ln.method} | {ln.value:g} | {ln.instance} | {old[-1]:.3f} | {new[-1]:.3f} | "
+                        f"{old.max():.3f} | {new.max():.3f} | {_first(old, steps, thr)} | {_first(new, steps, thr)} |"))
             groups.setdefault((ln.fig, ln.method, ln.value), []).append((old, new, thr))
     if not rows:
         raise ValueError(f"{folder}: no finished pilot there has a lane that {base} has trained")
@@ -62,17 +62,21 @@ def compare(folder, base, preset: str = "paper") -> str:
              f"{'' if preset == 'paper' else f' --preset {preset}'}"
              f"{'' if str(base) == DEFAULT_BASE else f' --base {base}'}`.", "",
              "| fig | method | value | runs | reached the threshold (base / here) | final mean (base / here) | "
-             "mean final difference (here - base) |", "|---|---|---:|---:|---|---|---:|"]
+             "best mean (base / here) | mean final difference (here - base) | its s.e. |",
+             "|---|---|---:|---:|---|---|---|---:|---:|"]
     for (fig, method, value), g in sorted(groups.items()):
         old = np.array([x[0] for x in g])
         new = np.array([x[1] for x in g])
         thr = np.array([x[2] for x in g])[:, None]
+        diff = new[:, -1] - old[:, -1]
+        se = f"{diff.std(ddof=1) / np.sqrt(len(diff)):.3f}" if len(diff) > 1 else "n/a"
         lines.append(f"| {fig} | {method} | {value:g} | {len(g)} | {int((old >= thr).any(1).sum())} / "
                      f"{int((new >= thr).any(1).sum())} | {old[:, -1].mean():.3f} / {new[:, -1].mean():.3f} | "
-                     f"{(new[:, -1] - old[:, -1]).mean():+.3f} |")
+                     f"{old.max(1).mean():.3f} / {new.max(1).mean():.3f} | {diff.mean():+.3f} | {se} |")
     lines += ["", "Per lane (normalised return; the first evaluation at the threshold in env steps):", "",
               "| fig | method | value | instance | final base | final here | best base | best here | first base | "
-              "first here |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|", *sorted(rows)]
+              "first here |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+              *(row for _, row in sorted(rows))]
     return "\n".join(lines) + "\n"
 
 

@@ -397,6 +397,24 @@ def test_compare_sensitivity_sets_each_pilot_lane_beside_the_same_lane_of_the_ba
         assert row in text, row
 
 
+def test_compare_sensitivity_gives_the_paired_standard_error_and_orders_instances_by_number():
+    """The committed 64-envs folder (fig 5: instances 0-11): each group's mean final difference comes
+    with std / sqrt(n) of the per-lane differences, recomputed here from the lane rows, and instance 10
+    follows 9, not 1."""
+    sys.path.insert(0, str(REPO / "experiments"))
+    import compare_sensitivity
+
+    text = compare_sensitivity.compare(REPO / "experiments/results/sensitivity/ddpg_num_envs_64",
+                                       REPO / "experiments/results/paper")
+    rows = [r.split("|")[1:-1] for r in text.splitlines() if r.startswith("| fig5 | gaussian | 0.5 | ")]
+    lanes = [r for r in rows if len(r) == 10]
+    assert [int(r[3]) for r in lanes] == sorted(int(r[3]) for r in lanes) and len(lanes) >= 12
+    diff = np.array([float(r[5]) - float(r[4]) for r in lanes])  # rounded to 3 decimals in the table
+    (group,) = [r for r in rows if len(r) == 9]
+    assert abs(float(group[7]) - diff.mean()) < 2e-3
+    assert abs(float(group[8]) - diff.std(ddof=1) / np.sqrt(len(diff))) < 2e-3
+
+
 
 def test_compare_sensitivity_names_the_lillicrap_change_and_how_to_rerun_it():
     """A paper3 sensitivity folder (the committed ``lillicrap_tau_0.01``): the changed preset field
