@@ -95,6 +95,61 @@ def test_kernel_counts_per_loop_body():
     assert sum(big["by_source"].values()) <= big["kernels"]
 
 
+def test_trace_time_is_attributed_to_the_loop_body_each_kernel_runs_in(tmp_path):
+    """``loop_of_ops`` on a compiled program (CPU): a scan holding a ``switch`` and a sort, then a
+    second scan; every kernel of the first loop's branches maps to that loop's body, the second's to
+    its own, the final multiply to no loop. ``time_by_loop`` then sums a trace's kernel time per body
+    (a synthetic trace over those instruction names, parsed by ``device_time_summary``)."""
+    import gzip  # noqa: PLC0415
+
+    import jax  # noqa: PLC0415
+    import jax.numpy as jnp  # noqa: PLC0415
+
+    mod = _bench_script("profile_iteration")
+
+    def program(x, w, i):
+        def first(c, _):
+            c = jax.lax.switch(i, [lambda c: jnp.sin(c) @ w, lambda c: jnp.cos(c) @ w.T], c)
+            return jnp.sort(c, axis=1), None
+
+        def second(c, _):
+            return jnp.exp(-c) @ w, None
+
+        x, _ = jax.lax.scan(first, x, None, length=5)
+        x, _ = jax.lax.scan(second, x, None, length=3)
+        return x * 3.0
+
+    text = jax.jit(program).lower(jnp.ones((4, 8)), jnp.ones((8, 8)), 0).compile().as_text()
+    loop_of = mod.loop_of_ops(text)
+    lines = [line for lines in mod._computations(text).values() for line in lines
+             if mod._opcode(line) in ("fusion", "sort", "custom-call", "dot") and 'op_name="' in line]
+    src = {line.split(" = ")[0].split()[-1].lstrip("%"): line.split('op_name="')[1].split('"')[0] for line in lines}
+    reached = {op: loop_of[op] for op in src if op in loop_of}
+    branch = {reached[op] for op in reached if "branch_" in src[op]}  # both branches of the switch
+    (first,) = branch
+    (second,) = {reached[op] for op in reached if src[op].endswith("/exp")}
+    assert first and second and first != second, reached
+    assert all(reached[op] == first for op in reached if "sort" in src[op])
+    assert "" in reached.values()  # the x * 3 after both loops
+    names = {reached_loop: [op for op in reached if reached[op] == reached_loop] for reached_loop in (first, second, "")}
+    x = lambda name, op, ts, dur: {"ph": "X", "pid": 1, "tid": 1, "name": name, "ts": ts, "dur": dur,  # noqa: E731
+                                   "args": {"hlo_op": op} if op else {}}
+    events = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
+              x("k1", names[first][0], 0, 40), x("k1", names[first][0], 50, 20), x("k2", names[second][0], 80, 30),
+              x("k3", names[""][0], 120, 6), x("k4", "no_such_op.7", 130, 3), x("k5", None, 140, 1)]
+    d = tmp_path / "plugins" / "profile" / "run"
+    d.mkdir(parents=True)
+    with gzip.open(d / "h.trace.json.gz", "wt") as f:
+        json.dump({"traceEvents": events}, f)
+    s = bench.device_time_summary(tmp_path)
+    assert s["by_hlo_op"][names[first][0]] == {"count": 2, "total_us": 60.0}
+    rows = mod.time_by_loop(s["by_hlo_op"], loop_of, s["kernel_us"])
+    got = {r["loop"]: (r["us"], r["kernels"]) for r in rows}
+    assert got == {first[:60]: (60.0, 2), second[:60]: (30.0, 1), "(outside loops)": (6.0, 1),
+                   "(unattributed)": (3.0, 1)}
+    assert [r["loop"] for r in rows][0] == first[:60] and rows[0]["share"] == pytest.approx(60 / 100)
+
+
 def test_opcode_of_hlo_lines_with_tuple_shapes():
     """A multi-output fusion's tuple shape (spaces, nested parentheses) does not hide its opcode."""
     opcode = _bench_script("profile_iteration")._opcode

@@ -22,14 +22,15 @@ compiler's, so it can run beside a campaign worker.
 (``bench.device_time_summary``): the fraction of the chunk it was busy (the rest it waited on the host:
 launches, while-loop conditions read back) and the kernels that took the most time. A latency-bound
 step shows a low busy fraction (then fewer launches or CUDA graphs pay); a high one says the kernels
-themselves are slow. Every kernel is one trace event, so trace short chunks (``--cycles 1``).
+themselves are slow. Every kernel is one trace event, so trace short chunks (``--cycles 1``). The
+kernels' time is also split by the while-loop body each runs in (``loop_of_ops``, ``time_by_loop``:
+the env step, its physics, the gradient step), so one case alone (``--cases ddpg:364:16:101``, one
+compilation) says how long the gradient step's kernels take: its body's time / (K x cycles).
 """
 import argparse
 import concurrent.futures
 import json
-import os
 import re
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -112,6 +113,53 @@ def kernel_counts(compiled) -> dict:
     opcodes = [_opcode(line) for lines in comps.values() for line in lines]
     return {"fusion": opcodes.count("fusion"), "custom_call": opcodes.count("custom-call"),
             "while": len(re.findall(r" while\(", text)), "hlo_chars": len(text), "loop_bodies": loops}
+
+
+_CALLS = re.compile(r"\b(body|condition|to_apply|true_computation|false_computation)=%?([\w.\-]+)"
+                    r"|branch_computations=\{([^}]*)\}")
+_NAME = re.compile(r"^\s*(?:ROOT\s+)?%?([\w.\-]+) = ")
+
+
+def loop_of_ops(text: str) -> dict:
+    """{instruction name: the innermost while-loop body it runs in, or "" outside every loop} for the
+    instructions of a compiled program's HLO text that the entry computation reaches through while
+    loops (body and condition), calls and conditionals (not into fused computations: a fusion is one
+    instruction). What a trace's ``hlo_op`` names, attributed to a loop (``time_by_loop``)."""
+    comps = _computations(text)
+    entry = re.search(r"^ENTRY %?(\S+)", text, re.M)
+    loop_of, todo, seen = {}, [(entry.group(1), "")] if entry else [], set()
+    while todo:
+        comp, loop = todo.pop()
+        if comp in seen or comp not in comps:
+            continue
+        seen.add(comp)
+        for line in comps[comp]:
+            m = _NAME.match(line)
+            if m:
+                loop_of[m.group(1)] = loop
+            body = re.search(r"\bbody=%?([\w.\-]+)", line) if _opcode(line) == "while" else None
+            for key, name, branches in _CALLS.findall(line):
+                for callee in ([name] if name else [b.strip().lstrip("%") for b in branches.split(",")]):
+                    todo.append((callee, body.group(1) if body else loop))
+    return loop_of
+
+
+def time_by_loop(by_hlo_op: dict, loop_of: dict, kernel_us: float) -> list:
+    """Device kernel time per while-loop body, largest first: [{"loop", "us", "kernels" (events),
+    "share" of ``kernel_us``}]; kernels outside every loop count as loop "(outside loops)", those whose
+    ``hlo_op`` the program does not hold (or that name none: kernels replayed from a command buffer
+    may lose theirs, openxla/xprof#3070) as "(unattributed)". ``by_hlo_op``:
+    ``device_time_summary``'s {hlo_op: {"count", "total_us"}}."""
+    rows = {}
+    for op, t in by_hlo_op.items():
+        loop = loop_of.get(op)
+        key = "(unattributed)" if loop is None else loop[:60] or "(outside loops)"
+        row = rows.setdefault(key, {"loop": key, "us": 0.0, "kernels": 0})
+        row["us"] += t["total_us"]
+        row["kernels"] += t["count"]
+    for row in rows.values():
+        row["share"] = row["us"] / kernel_us if kernel_us else None
+    return sorted(rows.values(), key=lambda r: -r["us"])
 
 
 def parse_case(s):
@@ -201,6 +249,11 @@ def main(argv=None):
                 row["device_trace"] = device_time_summary(d)
                 row["device_trace"].pop("trace")
             t = row["device_trace"]
+            if t.get("by_hlo_op"):
+                t["by_loop"] = time_by_loop(t["by_hlo_op"], loop_of_ops(c.compiled["chunk"].as_text()), t["kernel_us"])
+                for r in t["by_loop"][:6]:
+                    print(f"{c.spec}: loop {r['loop']}: {r['us'] / 1e3:.1f} ms of kernels ({r['share']:.0%}), "
+                          f"{r['kernels']} kernels", flush=True)
             if t.get("busy_fraction") is not None:
                 print(f"{c.spec}: traced chunk {row['trace_chunk_s']:.3f} s, devices busy {t['busy_fraction']:.0%}, "
                       f"{t['kernels']} kernels ({t['kernels'] / c.n_cycles:,.0f} per cycle)", flush=True)

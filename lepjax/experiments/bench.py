@@ -357,7 +357,8 @@ def device_time_summary(trace_dir, top: int = 25) -> dict:
     says the devices did: per device process ("/device:..."), its events' span and busy time (the union
     of their intervals, us), the busy fraction (the rest is the device waiting for the host: launches,
     while-loop conditions read back, host syncs), memory copies apart, and the ``top`` kernel names by
-    total time (count, total and mean us, the HLO op and module where the trace names them).
+    total time (count, total and mean us, the HLO op and module where the trace names them; all of them
+    by HLO op in ``by_hlo_op``: {instruction: {"count", "total_us"}}).
     ``{"device_processes": []}`` where the trace holds no device events (XLA:CPU records none). Tracing
     slows each launch, so the busy fraction is a lower bound: compare the traced chunk's wall with an
     untraced one (``profile_iteration.py --trace`` records both)."""
@@ -381,19 +382,20 @@ def device_time_summary(trace_dir, top: int = 25) -> dict:
     copies = [e for e in runs if is_copy(e)]
     span = max(e["ts"] + e["dur"] for e in runs) - min(e["ts"] for e in runs)
     busy = _busy_us([(e["ts"], e["ts"] + e["dur"]) for e in runs])
-    by = {}
+    by, by_op = {}, {}
     for e in kernels:
         args = e.get("args", {})
         row = by.setdefault(e["name"], {"name": e["name"], "count": 0, "total_us": 0.0,
                                         "hlo_op": args.get("hlo_op"), "hlo_module": args.get("hlo_module")})
-        row["count"] += 1
-        row["total_us"] += float(e["dur"])
-    rows = sorted(by.values(), key=lambda r: -r["total_us"])
-    for r in rows:
-        r["mean_us"] = r["total_us"] / r["count"]
+        op = [by_op.setdefault(args["hlo_op"], {"count": 0, "total_us": 0.0})] if args.get("hlo_op") else []
+        for r in [row, *op]:
+            r["count"] += 1
+            r["total_us"] += float(e["dur"])
+    rows = sorted((dict(r, mean_us=r["total_us"] / r["count"]) for r in by.values()), key=lambda r: -r["total_us"])
     out.update(span_us=span, busy_us=busy, busy_fraction=busy / span if span > 0 else None,
                kernels=len(kernels), kernel_us=sum(float(e["dur"]) for e in kernels), kernel_names=len(rows),
-               copies=len(copies), copy_us=sum(float(e["dur"]) for e in copies), top=rows[:top])
+               copies=len(copies), copy_us=sum(float(e["dur"]) for e in copies), top=rows[:top],
+               by_hlo_op=by_op)
     return out
 
 
