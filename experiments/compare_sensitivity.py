@@ -7,7 +7,8 @@ A lane is the same run in both folders but for the changed fields: the same trai
 instance, method and value (``lanes.Lane``). Per lane: the final and the best normalised return and
 the env steps of the first evaluation at the threshold, in each folder; per (figure, method, value):
 the runs, how many reached the threshold at all, the mean final and best returns, and the mean of
-the per-lane final differences with its standard error (the paired s.e., std / sqrt(n), ddof 1). The fields that differ are read from the two ``campaign.json`` files.
+the per-lane final differences with its standard error (paired: their std / sqrt(n), ddof 1). The
+fields that differ are read from the two ``campaign.json`` files.
 """
 import argparse
 import sys
@@ -51,8 +52,10 @@ def compare(folder, base, preset: str = "paper") -> str:
             bc, bj = base_runs[ln]
             thr = float(curves["threshold"][j])
             new, old = np.asarray(curves["curve_normalised"][j]), np.asarray(bc["curve_normalised"][bj])
-            rows.append(((ln.fig, ln.method, ln.value, ln.instance, ln.seed), f"| {ln.fig} | {ln.method} | {ln.value:g} | {ln.instance} | {old[-1]:.3f} | {new[-1]:.3f} | "
-                        f"{old.max():.3f} | {new.max():.3f} | {_first(old, steps, thr)} | {_first(new, steps, thr)} |"))
+            order = (ln.fig, ln.method, ln.value, ln.instance, ln.seed)
+            rows.append((order, f"| {ln.fig} | {ln.method} | {ln.value:g} | {ln.instance} | {old[-1]:.3f} | "
+                                f"{new[-1]:.3f} | {old.max():.3f} | {new.max():.3f} | {_first(old, steps, thr)} | "
+                                f"{_first(new, steps, thr)} |"))
             groups.setdefault((ln.fig, ln.method, ln.value), []).append((old, new, thr))
     if not rows:
         raise ValueError(f"{folder}: no finished pilot there has a lane that {base} has trained")

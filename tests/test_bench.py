@@ -126,28 +126,29 @@ def test_trace_time_is_attributed_to_the_loop_body_each_kernel_runs_in(tmp_path)
     src = {line.split(" = ")[0].split()[-1].lstrip("%"): line.split('op_name="')[1].split('"')[0] for line in lines}
     reached = {op: loop_of[op] for op in src if op in loop_of}
     branch = {reached[op] for op in reached if "branch_" in src[op]}  # both branches of the switch
-    (first,) = branch
-    (second,) = {reached[op] for op in reached if src[op].endswith("/exp")}
-    assert first and second and first != second, reached
-    assert all(reached[op] == first for op in reached if "sort" in src[op])
+    (first_loop,) = branch
+    (second_loop,) = {reached[op] for op in reached if src[op].endswith("/exp")}
+    assert first_loop and second_loop and first_loop != second_loop, reached
+    assert all(reached[op] == first_loop for op in reached if "sort" in src[op])
     assert "" in reached.values()  # the x * 3 after both loops
-    names = {reached_loop: [op for op in reached if reached[op] == reached_loop] for reached_loop in (first, second, "")}
+    names = {loop: [op for op in reached if reached[op] == loop] for loop in (first_loop, second_loop, "")}
     x = lambda name, op, ts, dur: {"ph": "X", "pid": 1, "tid": 1, "name": name, "ts": ts, "dur": dur,  # noqa: E731
                                    "args": {"hlo_op": op} if op else {}}
     events = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
-              x("k1", names[first][0], 0, 40), x("k1", names[first][0], 50, 20), x("k2", names[second][0], 80, 30),
+              x("k1", names[first_loop][0], 0, 40), x("k1", names[first_loop][0], 50, 20),
+              x("k2", names[second_loop][0], 80, 30),
               x("k3", names[""][0], 120, 6), x("k4", "no_such_op.7", 130, 3), x("k5", None, 140, 1)]
     d = tmp_path / "plugins" / "profile" / "run"
     d.mkdir(parents=True)
     with gzip.open(d / "h.trace.json.gz", "wt") as f:
         json.dump({"traceEvents": events}, f)
     s = bench.device_time_summary(tmp_path)
-    assert s["by_hlo_op"][names[first][0]] == {"count": 2, "total_us": 60.0}
+    assert s["by_hlo_op"][names[first_loop][0]] == {"count": 2, "total_us": 60.0}
     rows = mod.time_by_loop(s["by_hlo_op"], loop_of, s["kernel_us"])
     got = {r["loop"]: (r["us"], r["kernels"]) for r in rows}
-    assert got == {first[:60]: (60.0, 2), second[:60]: (30.0, 1), "(outside loops)": (6.0, 1),
+    assert got == {first_loop[:60]: (60.0, 2), second_loop[:60]: (30.0, 1), "(outside loops)": (6.0, 1),
                    "(unattributed)": (3.0, 1)}
-    assert [r["loop"] for r in rows][0] == first[:60] and rows[0]["share"] == pytest.approx(60 / 100)
+    assert [r["loop"] for r in rows][0] == first_loop[:60] and rows[0]["share"] == pytest.approx(60 / 100)
 
 
 def test_opcode_of_hlo_lines_with_tuple_shapes():

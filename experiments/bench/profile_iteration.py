@@ -138,7 +138,7 @@ def loop_of_ops(text: str) -> dict:
             if m:
                 loop_of[m.group(1)] = loop
             body = re.search(r"\bbody=%?([\w.\-]+)", line) if _opcode(line) == "while" else None
-            for key, name, branches in _CALLS.findall(line):
+            for _, name, branches in _CALLS.findall(line):
                 for callee in ([name] if name else [b.strip().lstrip("%") for b in branches.split(",")]):
                     todo.append((callee, body.group(1) if body else loop))
     return loop_of
@@ -250,7 +250,8 @@ def main(argv=None):
                 row["device_trace"].pop("trace")
             t = row["device_trace"]
             if t.get("by_hlo_op"):
-                t["by_loop"] = time_by_loop(t["by_hlo_op"], loop_of_ops(c.compiled["chunk"].as_text()), t["kernel_us"])
+                loop_of = loop_of_ops(c.compiled["chunk"].as_text())
+                t["by_loop"] = time_by_loop(t["by_hlo_op"], loop_of, t["kernel_us"])
                 for r in t["by_loop"][:6]:
                     print(f"{c.spec}: loop {r['loop']}: {r['us'] / 1e3:.1f} ms of kernels ({r['share']:.0%}), "
                           f"{r['kernels']} kernels", flush=True)
