@@ -137,10 +137,12 @@ def loop_of_ops(text: str) -> dict:
             m = _NAME.match(line)
             if m:
                 loop_of[m.group(1)] = loop
-            body = re.search(r"\bbody=%?([\w.\-]+)", line) if _opcode(line) == "while" else None
-            for _, name, branches in _CALLS.findall(line):
+            calls = _CALLS.findall(line)
+            is_while = _opcode(line) == "while"
+            inner = next((name for kind, name, _ in calls if kind == "body"), loop) if is_while else loop
+            for _, name, branches in calls:
                 for callee in ([name] if name else [b.strip().lstrip("%") for b in branches.split(",")]):
-                    todo.append((callee, body.group(1) if body else loop))
+                    todo.append((callee, inner))
     return loop_of
 
 
