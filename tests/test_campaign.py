@@ -100,6 +100,26 @@ def test_ctrl_c_while_claiming_leaves_no_claim(tmp_path, monkeypatch):
     assert claims.read(tmp_path / "a", "v")["worker"] == "worker-b"
 
 
+def test_a_released_claim_stays_released_and_release_all_frees_one_its_caller_lost(tmp_path, monkeypatch):
+    """Heartbeats every 0.5 ms: none writes a claim back after its release (the claim's lock orders
+    them). ``release_all`` frees the claims this process holds for one worker, also one whose ``Claim``
+    never reached its caller (Ctrl-C between ``claim()`` and the assignment), and no other worker's."""
+    monkeypatch.setattr(claims, "HEARTBEAT_S", 0.0005)
+    for i in range(100):
+        held = claims.claim(tmp_path, f"u{i}", "worker-a")
+        time.sleep(0.001 * (i % 3))
+        held.release()
+    time.sleep(0.05)
+    assert not list(tmp_path.glob("*.json"))
+    claims.claim(tmp_path, "lost", "worker-a")  # the caller never binds it
+    other = claims.claim(tmp_path, "kept", "worker-b")
+    claims.release_all(tmp_path, "worker-a")
+    time.sleep(0.05)
+    assert [p.stem for p in tmp_path.glob("*.json")] == ["kept"]
+    other.release()
+    assert not list(tmp_path.glob("*.json"))
+
+
 def test_unit_dir_is_all_or_nothing(tmp_path):
     with pytest.raises(RuntimeError):
         with records.unit_dir(tmp_path, "u", {"x": 1}) as d:

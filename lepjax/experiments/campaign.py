@@ -389,6 +389,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
         registry.cancel()
         for _, held, _ in inflight.values():
             held.release()
+        claims.release_all(claims_dir, worker)  # one the interrupt caught between claim() and ``held``
         raise
     if errors and stop_on_error:
         raise errors[0]

@@ -35,41 +35,63 @@ def expired(info, ttl_s: float = CLAIM_TTL_S, now: float = None) -> bool:
     return info is None or (time.time() if now is None else now) - float(info.get("heartbeat", 0)) > ttl_s
 
 
+_HELD = set()  # the claims this process holds, for ``release_all``
+_HELD_LOCK = threading.Lock()
+
+
 class Claim:
-    """A held claim; ``release()`` when done (also a context manager)."""
+    """A held claim; ``release()`` when done (also a context manager). A lock orders the heartbeat's
+    writes and ``release``, so no heartbeat writes the claim back once it is released."""
 
     def __init__(self, path: Path, info: dict):
         self.path, self.info = path, info
-        self._stop = threading.Event()
+        self._stop, self._lock = threading.Event(), threading.Lock()
+        with _HELD_LOCK:
+            _HELD.add(self)
         self._thread = threading.Thread(target=self._beat, name=f"lepjax-claim-{path.stem}", daemon=True)
         self._thread.start()
 
+    def _mine(self) -> bool:
+        return (read(self.path.parent, self.path.stem) or {}).get("worker") == self.info["worker"]
+
     def _beat(self):
         while not self._stop.wait(HEARTBEAT_S):
-            if (read(self.path.parent, self.path.stem) or {}).get("worker") != self.info["worker"]:
-                return  # freed, or taken over by another worker once expired: never write over that
-            self.info["heartbeat"] = time.time()
-            tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex[:6]}")
-            try:
-                tmp.write_text(json.dumps(self.info))
-                os.replace(tmp, self.path)
-            except OSError:
-                pass
+            with self._lock:
+                if self._stop.is_set() or not self._mine():
+                    return  # released, or taken over by another worker once expired: never write over that
+                self.info["heartbeat"] = time.time()
+                tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex[:6]}")
+                try:
+                    tmp.write_text(json.dumps(self.info))
+                    os.replace(tmp, self.path)
+                except OSError:
+                    pass
 
     def release(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=5)
-        try:
-            if (read(self.path.parent, self.path.stem) or {}).get("worker") == self.info["worker"]:
-                self.path.unlink()
-        except OSError:
-            pass
+        with self._lock:
+            self._stop.set()
+            try:
+                if self._mine():
+                    self.path.unlink()
+            except OSError:
+                pass
+        with _HELD_LOCK:
+            _HELD.discard(self)
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.release()
+
+
+def release_all(folder, worker: str) -> None:
+    """Release every claim that ``worker`` of this process holds in ``folder``: after Ctrl-C, also one
+    whose ``Claim`` the interrupt kept from reaching its caller."""
+    with _HELD_LOCK:
+        held = [c for c in _HELD if c.path.parent == Path(folder) and c.info["worker"] == worker]
+    for c in held:
+        c.release()
 
 
 def claim(folder, name: str, worker: str, ttl_s: float = CLAIM_TTL_S):
@@ -97,11 +119,15 @@ def claim(folder, name: str, worker: str, ttl_s: float = CLAIM_TTL_S):
             except OSError:
                 return None
             continue
+        held = None
         try:  # the file is ours from here: an interrupt (Ctrl-C) before the Claim is handed back frees it
             with os.fdopen(fd, "w") as f:
                 json.dump(info, f)
-            return Claim(path, info)
+            held = Claim(path, info)
+            return held
         except BaseException:
+            if held is not None:
+                held.release()
             path.unlink(missing_ok=True)
             raise
     return None
@@ -119,4 +145,4 @@ def active(folder, ttl_s: float = CLAIM_TTL_S) -> dict:
     return out
 
 
-__all__ = ["Claim", "claim", "read", "expired", "active", "worker_id", "HEARTBEAT_S", "CLAIM_TTL_S"]
+__all__ = ["Claim", "claim", "release_all", "read", "expired", "active", "worker_id", "HEARTBEAT_S", "CLAIM_TTL_S"]
