@@ -387,9 +387,7 @@ def run(results, config: K.CampaignConfig, *, budget_s: float = None, worker: st
     except KeyboardInterrupt:  # units in threads stop at their next chunk (U.Cancelled); free them now
         stop.set()
         registry.cancel()
-        for _, held, _ in inflight.values():
-            held.release()
-        claims.release_all(claims_dir, worker)  # one the interrupt caught between claim() and ``held``
+        claims.release_all(claims_dir, worker)  # in flight, and one caught between claim() and ``held``
         raise
     if errors and stop_on_error:
         raise errors[0]
