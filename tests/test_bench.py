@@ -137,18 +137,26 @@ def test_trace_time_is_attributed_to_the_loop_body_each_kernel_runs_in(tmp_path)
     events = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
               x("k1", names[first_loop][0], 0, 40), x("k1", names[first_loop][0], 50, 20),
               x("k2", names[second_loop][0], 80, 30),
-              x("k3", names[""][0], 120, 6), x("k4", "no_such_op.7", 130, 3), x("k5", None, 140, 1)]
+              x("k3", names[""][0], 120, 6), x("k4", "no_such_op.7", 130, 3), x("k5", None, 140, 1),
+              # a command buffer replaying a second-loop fusion (named as its kernel) and a cuBLAS kernel
+              x(mod._kernel_name(names[second_loop][0]), "command_buffer_3", 150, 8),
+              x("sm80_xmma_gemm", "command_buffer_3", 160, 4), x("cublas_only", "command_buffer_9", 170, 2)]
     d = tmp_path / "plugins" / "profile" / "run"
     d.mkdir(parents=True)
     with gzip.open(d / "h.trace.json.gz", "wt") as f:
         json.dump({"traceEvents": events}, f)
     s = bench.device_time_summary(tmp_path)
     assert s["by_hlo_op"][names[first_loop][0]] == {"count": 2, "total_us": 60.0}
-    rows = mod.time_by_loop(s["by_hlo_op"], loop_of, s["kernel_us"])
+    rows = mod.time_by_loop(s["by_hlo_op"], loop_of, s["kernel_us"])  # command buffers unattributed
     got = {r["loop"]: (r["us"], r["kernels"]) for r in rows}
     assert got == {first_loop[:60]: (60.0, 2), second_loop[:60]: (30.0, 1), "(outside loops)": (6.0, 1),
-                   "(unattributed)": (3.0, 1)}
-    assert [r["loop"] for r in rows][0] == first_loop[:60] and rows[0]["share"] == pytest.approx(60 / 100)
+                   "(unattributed)": (3.0 + 8 + 4 + 2, 4)}
+    assert [r["loop"] for r in rows][0] == first_loop[:60] and rows[0]["share"] == pytest.approx(60 / 114)
+    assert s["by_hlo_op_kernel"]["command_buffer_3"]["sm80_xmma_gemm"] == {"count": 1, "total_us": 4.0}
+    rows = mod.time_by_loop(s["by_hlo_op"], loop_of, s["kernel_us"], s["by_hlo_op_kernel"])
+    got = {r["loop"]: (r["us"], r["kernels"]) for r in rows}
+    assert got == {first_loop[:60]: (60.0, 2), second_loop[:60]: (30.0 + 8 + 4, 3), "(outside loops)": (6.0, 1),
+                   "(unattributed)": (3.0 + 2, 2)}
 
 
 def test_opcode_of_hlo_lines_with_tuple_shapes():

@@ -39,7 +39,7 @@ import lepjax  # noqa: E402,F401
 
 import jax  # noqa: E402
 
-from lepjax import envs  # noqa: E402
+from lepjax import envs, replay  # noqa: E402
 from lepjax.agents import ddpg  # noqa: E402
 from lepjax.exploration import NOISE_NAMES  # noqa: E402
 from lepjax.experiments.bench import TrainCase, device_time_summary  # noqa: E402
@@ -146,19 +146,43 @@ def loop_of_ops(text: str) -> dict:
     return loop_of
 
 
-def time_by_loop(by_hlo_op: dict, loop_of: dict, kernel_us: float) -> list:
+def _kernel_name(instruction: str) -> str:
+    """The kernel name XLA:GPU gives a fusion: its instruction name with every character other than
+    letters, digits and ``_`` made ``_`` (``llvm_ir::SanitizeFunctionName``), e.g. loop_add_fusion.2 ->
+    loop_add_fusion_2."""
+    return re.sub(r"[^A-Za-z0-9_]", "_", instruction)
+
+
+def time_by_loop(by_hlo_op: dict, loop_of: dict, kernel_us: float, by_hlo_op_kernel: dict = None) -> list:
     """Device kernel time per while-loop body, largest first: [{"loop", "us", "kernels" (events),
-    "share" of ``kernel_us``}]; kernels outside every loop count as loop "(outside loops)", those whose
-    ``hlo_op`` the program does not hold (or that name none: kernels replayed from a command buffer
-    may lose theirs, openxla/xprof#3070) as "(unattributed)". ``by_hlo_op``:
-    ``device_time_summary``'s {hlo_op: {"count", "total_us"}}."""
+    "share" of ``kernel_us``}]; kernels outside every loop count as loop "(outside loops)", those the
+    program's instructions do not name as "(unattributed)". ``by_hlo_op``: ``device_time_summary``'s
+    {hlo_op: {"count", "total_us"}}. A kernel replayed from a command buffer names the buffer
+    (``command_buffer_N``, not an HLO instruction) as its op, so with ``by_hlo_op_kernel`` ({hlo_op:
+    {kernel: {"count", "total_us"}}}) such a kernel goes to the loop of the fusion its name is
+    (``_kernel_name``), and the buffer's other kernels (cuBLAS, cuSOLVER) to the loop that most of its
+    named kernels' time runs in: one buffer replays the thunks of one computation."""
+    loop_of_kernel = {_kernel_name(op): loop for op, loop in loop_of.items()}
     rows = {}
-    for op, t in by_hlo_op.items():
-        loop = loop_of.get(op)
+
+    def add(loop, t):
         key = "(unattributed)" if loop is None else loop[:60] or "(outside loops)"
         row = rows.setdefault(key, {"loop": key, "us": 0.0, "kernels": 0})
         row["us"] += t["total_us"]
         row["kernels"] += t["count"]
+
+    for op, t in by_hlo_op.items():
+        kernels = (by_hlo_op_kernel or {}).get(op)
+        if op in loop_of or not kernels:
+            add(loop_of.get(op), t)
+            continue
+        named = {}
+        for name, k in kernels.items():
+            if name in loop_of_kernel:
+                named[loop_of_kernel[name]] = named.get(loop_of_kernel[name], 0.0) + k["total_us"]
+        rest = max(named, key=named.get) if named else None
+        for name, k in kernels.items():
+            add(loop_of_kernel.get(name, rest), k)
     for row in rows.values():
         row["share"] = row["us"] / kernel_us if kernel_us else None
     return sorted(rows.values(), key=lambda r: -r["us"])
@@ -185,7 +209,9 @@ def main(argv=None):
     ap.add_argument("--cases", nargs="+", default=["ddpg:800:16:1", "ddpg:800:16:101", "ddpg:800:8:1",
                                                     "ddpg:1600:16:1", "lep:320:16:1", "ppo:180:16:0"])
     ap.add_argument("--cycles", type=int, default=5, help="DDPG cycles per timed chunk")
-    ap.add_argument("--replay", type=int, default=20_000)
+    ap.add_argument("--replay", type=int, default=20_000, help="replay capacity per lane (transitions)")
+    ap.add_argument("--replay-dtype", default="float32", choices=sorted(replay.DTYPES),
+                    help="storage of the ring (the campaign presets' ddpg replay_dtype is float16)")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--compile-threads", type=int, default=4)
     ap.add_argument("--time-budget-s", type=float, default=520)
@@ -207,7 +233,8 @@ def main(argv=None):
     cases = []
     for spec in args.cases:
         a, L, E, K, preset = parse_case(spec)
-        kw = dict(num_envs=E, replay=args.replay, eval_episodes=1, lep_h=25, preset=preset)
+        kw = dict(num_envs=E, replay=args.replay, replay_dtype=args.replay_dtype, eval_episodes=1, lep_h=25,
+                  preset=preset)
         if a == "ppo":
             c = TrainCase("ppo", None, L, env, num_envs=E, eval_episodes=1)
         else:
@@ -253,7 +280,7 @@ def main(argv=None):
             t = row["device_trace"]
             if t.get("by_hlo_op"):
                 loop_of = loop_of_ops(c.compiled["chunk"].as_text())
-                t["by_loop"] = time_by_loop(t["by_hlo_op"], loop_of, t["kernel_us"])
+                t["by_loop"] = time_by_loop(t["by_hlo_op"], loop_of, t["kernel_us"], t.get("by_hlo_op_kernel"))
                 for r in t["by_loop"][:6]:
                     print(f"{c.spec}: loop {r['loop']}: {r['us'] / 1e3:.1f} ms of kernels ({r['share']:.0%}), "
                           f"{r['kernels']} kernels", flush=True)

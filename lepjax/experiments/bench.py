@@ -209,7 +209,8 @@ class TrainCase:
     A chunk ends with one ``eval_episodes`` evaluation, timed alone too and subtracted."""
 
     def __init__(self, agent, noise, lanes, env, *, num_envs=1, train_steps=50, sigma=0.2, ddpg_cycles=10,
-                 ppo_cycles=1, replay=100_000, eval_episodes=1, lep_h=10, seed=0, preset="baselines"):
+                 ppo_cycles=1, replay=100_000, replay_dtype="float32", eval_episodes=1, lep_h=10, seed=0,
+                 preset="baselines"):
         if agent not in AGENTS:
             raise ValueError(f"bench: unknown agent {agent!r}; valid: {list(AGENTS)}")
         self.agent, self.lanes, self.env = agent, int(lanes), env
@@ -217,7 +218,7 @@ class TrainCase:
         if agent in ("ddpg", "lep"):
             k = ddpg_cycles
             self.chunk_steps = k * 100 * num_envs
-            kw = dict(replay_capacity=replay, num_envs=num_envs, train_steps=train_steps,
+            kw = dict(replay_capacity=replay, replay_dtype=replay_dtype, num_envs=num_envs, train_steps=train_steps,
                       total_steps=self.chunk_steps, eval_every=self.chunk_steps, eval_episodes=eval_episodes)
             if agent == "lep":
                 from lepjax import lep  # noqa: PLC0415
@@ -315,6 +316,7 @@ class TrainCase:
             "agent": self.agent, "noise": self.noise, "lanes": L, "chunk_steps_per_lane": n,
             "n_cycles": self.n_cycles, "num_envs": cfg.num_envs, "grad_steps_per_lane": grad,
             "eval_episodes": cfg.eval_episodes,
+            **({} if self.agent == "ppo" else {"replay_capacity": cfg.replay_capacity, "replay_dtype": cfg.replay_dtype}),
             "t_first_chunk_s": t_first, "t_chunk_s": t_chunk, "t_chunk_all_s": times, "t_eval_s": t_eval,
             "train_steps_per_s": L * n / t_train, "train_steps_per_s_per_lane": n / t_train,
             "incl_eval_steps_per_s": L * n / t_chunk, "eval_subtraction_unreliable": bool(unreliable),
@@ -358,7 +360,9 @@ def device_time_summary(trace_dir, top: int = 25) -> dict:
     of their intervals, us), the busy fraction (the rest is the device waiting for the host: launches,
     while-loop conditions read back, host syncs), memory copies apart, and the ``top`` kernel names by
     total time (count, total and mean us, the HLO op and module where the trace names them; all of them
-    by HLO op in ``by_hlo_op``: {instruction: {"count", "total_us"}}).
+    by HLO op in ``by_hlo_op``: {instruction: {"count", "total_us"}}, and by HLO op and kernel name in
+    ``by_hlo_op_kernel``: {instruction: {kernel: {"count", "total_us"}}}, which names the fusions that
+    a command buffer replays).
     ``{"device_processes": []}`` where the trace holds no device events (XLA:CPU records none). Tracing
     slows each launch, so the busy fraction is a lower bound: compare the traced chunk's wall with an
     untraced one (``profile_iteration.py --trace`` records both)."""
@@ -382,12 +386,14 @@ def device_time_summary(trace_dir, top: int = 25) -> dict:
     copies = [e for e in runs if is_copy(e)]
     span = max(e["ts"] + e["dur"] for e in runs) - min(e["ts"] for e in runs)
     busy = _busy_us([(e["ts"], e["ts"] + e["dur"]) for e in runs])
-    by, by_op = {}, {}
+    by, by_op, by_op_kernel = {}, {}, {}
     for e in kernels:
         args = e.get("args", {})
         row = by.setdefault(e["name"], {"name": e["name"], "count": 0, "total_us": 0.0,
                                         "hlo_op": args.get("hlo_op"), "hlo_module": args.get("hlo_module")})
-        op = [by_op.setdefault(args["hlo_op"], {"count": 0, "total_us": 0.0})] if args.get("hlo_op") else []
+        op = [by_op.setdefault(args["hlo_op"], {"count": 0, "total_us": 0.0}),
+              by_op_kernel.setdefault(args["hlo_op"], {}).setdefault(e["name"], {"count": 0, "total_us": 0.0})
+              ] if args.get("hlo_op") else []
         for r in [row, *op]:
             r["count"] += 1
             r["total_us"] += float(e["dur"])
@@ -395,7 +401,7 @@ def device_time_summary(trace_dir, top: int = 25) -> dict:
     out.update(span_us=span, busy_us=busy, busy_fraction=busy / span if span > 0 else None,
                kernels=len(kernels), kernel_us=sum(float(e["dur"]) for e in kernels), kernel_names=len(rows),
                copies=len(copies), copy_us=sum(float(e["dur"]) for e in copies), top=rows[:top],
-               by_hlo_op=by_op)
+               by_hlo_op=by_op, by_hlo_op_kernel=by_op_kernel)
     return out
 
 
