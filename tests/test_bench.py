@@ -2,6 +2,7 @@
 tiny batches (the point mass for the agents: cheap compiles; the KUKA reach task for env vs bare
 MJX). Stored-run timings are tested with the fig3 run in test_experiments."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -59,7 +60,6 @@ def test_cli_bench_prints_and_writes_json(tmp_path, capsys):
 def _bench_script(name: str):
     """experiments/bench/<name>.py as a module (a script, not part of the package)."""
     import importlib.util  # noqa: PLC0415
-    from pathlib import Path  # noqa: PLC0415
 
     path = Path(__file__).resolve().parents[1] / "experiments" / "bench" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
@@ -159,6 +159,20 @@ def test_trace_time_is_attributed_to_the_loop_body_each_kernel_runs_in(tmp_path)
                    "(unattributed)": (3.0 + 2, 2)}
 
 
+def test_the_stored_h100_profile_solves_for_the_gradient_and_env_step_its_readme_gives():
+    """``derive`` on the committed traced profile (H100, 364 lanes x 16 envs): K = 101 against K = 1
+    gives the gradient step (0.398 ms) and the env iteration (3.92 ms) that its README and BENCHMARKS
+    quote; a K = 1 row without its pair only bounds the env iteration."""
+    mod = _bench_script("profile_iteration")
+    path = Path(__file__).resolve().parents[1] / "experiments/results/gpu/profile_trace_h100_2026-12-24/profile.json"
+    rows = json.loads(path.read_text())["rows"]
+    (d,) = mod.derive(rows, cycles=1)
+    assert (d["L"], d["E"]) == (364, 16)
+    assert d["t_grad_ms"] == pytest.approx(0.398, abs=5e-4) and d["t_env_ms"] == pytest.approx(3.924, abs=5e-4)
+    (alone,) = mod.derive([r for r in rows if r["spec"].endswith(":1")], cycles=1)
+    assert "t_grad_ms" not in alone and alone["t_env_ms_upper"] == pytest.approx(3.928, abs=5e-4)
+
+
 def test_opcode_of_hlo_lines_with_tuple_shapes():
     """A multi-output fusion's tuple shape (spaces, nested parentheses) does not hide its opcode."""
     opcode = _bench_script("profile_iteration")._opcode
@@ -210,7 +224,6 @@ def test_bench_lep_fit_times_both_fits_and_refuses_a_bad_chunk(tmp_path):
 def test_probe_physics_times_a_table_free_task(tmp_path, monkeypatch):
     """``probe_physics`` builds every variant from the scene with the table, which every task's env uses:
     a reach row (no table contact) is timed, where the arm-alone model once raised an IndexError."""
-    from pathlib import Path  # noqa: PLC0415
 
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "experiments" / "bench"))
     out = tmp_path / "physics.json"

@@ -203,6 +203,27 @@ def parse_case(s):
     return parts[0], int(parts[1]), int(parts[2]), int(parts[3]), preset
 
 
+def derive(rows: list, cycles: int) -> list:
+    """t_env and t_grad (ms) from the DDPG rows at K = 1 and K = 101 of the same (L, E, preset):
+    chunk(K) - eval = cycles * (100 t_env + K t_grad); a K = 1 row alone bounds t_env from above."""
+    by = {r["spec"]: r for r in rows}
+    derived = []
+    for spec, r in by.items():
+        a, L, E, K, preset = parse_case(spec)
+        if a.partition(".")[0] != "ddpg" or K != 1:
+            continue
+        r2 = by.get(f"{a}:{L}:{E}:101" + ("" if preset == "baselines" else f":{preset}"))
+        per_cycle = (r["t_chunk_s"] - r["t_eval_s"]) / cycles
+        d = {"agent": a, "L": L, "E": E, "preset": preset, "cycle_s_K1": per_cycle}
+        if r2:
+            t_grad = ((r2["t_chunk_s"] - r2["t_eval_s"]) / cycles - per_cycle) / 100
+            d.update(t_grad_ms=1e3 * t_grad, t_env_ms=1e3 * (per_cycle - t_grad) / 100)
+        else:
+            d.update(t_env_ms_upper=1e3 * per_cycle / 100)
+        derived.append(d)
+    return derived
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="force")
@@ -227,7 +248,8 @@ def main(argv=None):
            "device_kind": jax.devices()[0].device_kind, "rows": []}
     out = Path(args.out)
 
-    def save():
+    def save():  # after each case, so a run cut short keeps its rows and what they solve for
+        doc["derived"] = derive(doc["rows"], args.cycles)
         atomic_write_text(out, json.dumps(doc, indent=1, default=str))
 
     cases = []
@@ -294,27 +316,9 @@ def main(argv=None):
         print(f"{c.spec}: chunk {row['t_chunk_s']:.3f} s, eval {row['t_eval_s']:.3f} s, "
               f"{row['train_steps_per_s']:,.0f} env-steps/s", flush=True)
         del c.compiled
-    # solve for t_env, t_grad from the ddpg K pairs at the same (L, E)
-    by = {r["spec"]: r for r in doc["rows"]}
-    derived = []
-    for spec, r in by.items():
-        a, L, E, K, preset = parse_case(spec)
-        if a.partition(".")[0] != "ddpg" or K != 1:
-            continue
-        r2 = by.get(f"{a}:{L}:{E}:101" + ("" if preset == "baselines" else f":{preset}"))
-        n = args.cycles
-        per_cycle = (r["t_chunk_s"] - r["t_eval_s"]) / n
-        d = {"agent": a, "L": L, "E": E, "preset": preset, "cycle_s_K1": per_cycle}
-        if r2:
-            t_grad = ((r2["t_chunk_s"] - r2["t_eval_s"]) / n - per_cycle) / 100
-            d.update(t_grad_ms=1e3 * t_grad, t_env_ms=1e3 * (per_cycle - t_grad) / 100)
-        else:
-            d.update(t_env_ms_upper=1e3 * per_cycle / 100)
-        derived.append(d)
-    doc["derived"] = derived
     doc["total_s"] = time.time() - t_start
     save()
-    print(json.dumps(derived, indent=1))
+    print(json.dumps(doc["derived"], indent=1))
 
 
 if __name__ == "__main__":
