@@ -263,6 +263,7 @@ def test_device_time_summary_reads_busy_time_and_top_kernels(tmp_path):
     assert s["device_processes"] == ["/device:GPU:0"] and s["events"] == 5
     assert s["span_us"] == 100 and s["busy_us"] == 15 + 30 + 5 + 5 and s["busy_fraction"] == pytest.approx(0.55)
     assert (s["kernels"], s["kernel_us"], s["copies"], s["copy_us"]) == (4, 55.0, 1, 5.0)
+    assert s["copies_by_name"] == {"MemcpyD2H": {"count": 1, "total_us": 5.0}}
     top = [(r["name"], r["count"], r["total_us"]) for r in s["top"]]
     assert top == [("gemm", 1, 30.0), ("fusion_1", 3, 25.0)]
     assert s["top"][1]["hlo_op"] == "fusion.1" and s["top"][1]["mean_us"] == pytest.approx(25 / 3)

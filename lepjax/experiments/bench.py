@@ -358,8 +358,9 @@ def device_time_summary(trace_dir, top: int = 25) -> dict:
     """What a perfetto trace under ``trace_dir`` (``jax.profiler.trace(..., create_perfetto_trace=True)``)
     says the devices did: per device process ("/device:..."), its events' span and busy time (the union
     of their intervals, us), the busy fraction (the rest is the device waiting for the host: launches,
-    while-loop conditions read back, host syncs), memory copies apart, and the ``top`` kernel names by
-    total time (count, total and mean us, the HLO op and module where the trace names them; all of them
+    while-loop conditions read back, host syncs), memory copies apart (by name in ``copies_by_name``),
+    and the ``top`` kernel names by total time (count, total and mean us, the HLO op and module where
+    the trace names them; all of them
     by HLO op in ``by_hlo_op``: {instruction: {"count", "total_us"}}, and by HLO op and kernel name in
     ``by_hlo_op_kernel``: {instruction: {kernel: {"count", "total_us"}}}, which names the fusions that
     a command buffer replays).
@@ -397,10 +398,16 @@ def device_time_summary(trace_dir, top: int = 25) -> dict:
         for r in [row, *op]:
             r["count"] += 1
             r["total_us"] += float(e["dur"])
+    by_copy = {}  # memcpy D2H (a while loop's condition read back: a host sync), D2D, memset
+    for e in copies:
+        r = by_copy.setdefault(e["name"], {"count": 0, "total_us": 0.0})
+        r["count"] += 1
+        r["total_us"] += float(e["dur"])
     rows = sorted((dict(r, mean_us=r["total_us"] / r["count"]) for r in by.values()), key=lambda r: -r["total_us"])
     out.update(span_us=span, busy_us=busy, busy_fraction=busy / span if span > 0 else None,
                kernels=len(kernels), kernel_us=sum(float(e["dur"]) for e in kernels), kernel_names=len(rows),
-               copies=len(copies), copy_us=sum(float(e["dur"]) for e in copies), top=rows[:top],
+               copies=len(copies), copy_us=sum(float(e["dur"]) for e in copies), copies_by_name=by_copy,
+               top=rows[:top],
                by_hlo_op=by_op, by_hlo_op_kernel=by_op_kernel)
     return out
 
