@@ -99,7 +99,9 @@ def test_trace_time_is_attributed_to_the_loop_body_each_kernel_runs_in(tmp_path)
     """``loop_of_ops`` on a compiled program (CPU): a scan holding a ``switch`` and a sort, then a
     second scan; every kernel of the first loop's branches maps to that loop's body, the second's to
     its own, the final multiply to no loop. ``time_by_loop`` then sums a trace's kernel time per body
-    (a synthetic trace over those instruction names, parsed by ``device_time_summary``)."""
+    (a synthetic trace over those instruction names, parsed by ``device_time_summary``); kernels a
+    command buffer replays go to the loop of the fusion they are named after, the buffer's others
+    (a GEMM) with them, and a buffer without a named kernel stays unattributed."""
     import gzip  # noqa: PLC0415
 
     import jax  # noqa: PLC0415

@@ -360,10 +360,9 @@ def device_time_summary(trace_dir, top: int = 25) -> dict:
     of their intervals, us), the busy fraction (the rest is the device waiting for the host: launches,
     while-loop conditions read back, host syncs), memory copies apart (by name in ``copies_by_name``),
     and the ``top`` kernel names by total time (count, total and mean us, the HLO op and module where
-    the trace names them; all of them
-    by HLO op in ``by_hlo_op``: {instruction: {"count", "total_us"}}, and by HLO op and kernel name in
-    ``by_hlo_op_kernel``: {instruction: {kernel: {"count", "total_us"}}}, which names the fusions that
-    a command buffer replays).
+    the trace names them; all of them by HLO op in ``by_hlo_op``: {instruction: {"count", "total_us"}},
+    and by HLO op and kernel name in ``by_hlo_op_kernel``: {instruction: {kernel: {"count",
+    "total_us"}}}, which names the fusions that a command buffer replays).
     ``{"device_processes": []}`` where the trace holds no device events (XLA:CPU records none). Tracing
     slows each launch, so the busy fraction is a lower bound: compare the traced chunk's wall with an
     untraced one (``profile_iteration.py --trace`` records both)."""
@@ -407,8 +406,7 @@ def device_time_summary(trace_dir, top: int = 25) -> dict:
     out.update(span_us=span, busy_us=busy, busy_fraction=busy / span if span > 0 else None,
                kernels=len(kernels), kernel_us=sum(float(e["dur"]) for e in kernels), kernel_names=len(rows),
                copies=len(copies), copy_us=sum(float(e["dur"]) for e in copies), copies_by_name=by_copy,
-               top=rows[:top],
-               by_hlo_op=by_op, by_hlo_op_kernel=by_op_kernel)
+               top=rows[:top], by_hlo_op=by_op, by_hlo_op_kernel=by_op_kernel)
     return out
 
 
