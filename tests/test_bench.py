@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from lepjax.cli import main as cli_main
-from lepjax.experiments import bench
+from lepjax.experiments import bench, device_trace
 
 
 def test_env_rates_against_the_bare_mjx_loop():
@@ -99,7 +99,7 @@ def test_trace_time_is_attributed_to_the_loop_body_each_kernel_runs_in(tmp_path)
     """``loop_of_ops`` on a compiled program (CPU): a scan holding a ``switch`` and a sort, then a
     second scan; every kernel of the first loop's branches maps to that loop's body, the second's to
     its own, the final multiply to no loop. ``time_by_loop`` then sums a trace's kernel time per body
-    (a synthetic trace over those instruction names, parsed by ``device_time_summary``); kernels a
+    (a synthetic trace over those instruction names, parsed by ``device_trace.summary``); kernels a
     command buffer replays go to the loop of the fusion they are named after, the buffer's others
     (a GEMM) with them, and a buffer without a named kernel stays unattributed."""
     import gzip  # noqa: PLC0415
@@ -147,7 +147,7 @@ def test_trace_time_is_attributed_to_the_loop_body_each_kernel_runs_in(tmp_path)
     d.mkdir(parents=True)
     with gzip.open(d / "h.trace.json.gz", "wt") as f:
         json.dump({"traceEvents": events}, f)
-    s = bench.device_time_summary(tmp_path)
+    s = device_trace.summary(tmp_path)
     assert s["by_hlo_op"][names[first_loop][0]] == {"count": 2, "total_us": 60.0}
     rows = mod.time_by_loop(s["by_hlo_op"], loop_of, s["kernel_us"])  # command buffers unattributed
     got = {r["loop"]: (r["us"], r["kernels"]) for r in rows}
@@ -246,7 +246,7 @@ def test_a_train_case_takes_the_ddpg_preset():
     assert bench.TrainCase("ddpg", "gaussian", 1, env).config.hidden == (64, 64)
 
 
-def test_device_time_summary_reads_busy_time_and_top_kernels(tmp_path):
+def test_device_trace_summary_reads_busy_time_top_kernels_and_copies(tmp_path):
     """The trace parser: device events only (not the host's), busy time as the union of overlapping
     intervals, copies apart, kernels ranked by total time; a trace without device events says so."""
     import gzip  # noqa: PLC0415
@@ -261,7 +261,7 @@ def test_device_time_summary_reads_busy_time_and_top_kernels(tmp_path):
     d.mkdir(parents=True)
     with gzip.open(d / "host.trace.json.gz", "wt") as f:
         json.dump({"traceEvents": events}, f)
-    s = bench.device_time_summary(tmp_path, top=2)
+    s = device_trace.summary(tmp_path, top=2)
     assert s["device_processes"] == ["/device:GPU:0"] and s["events"] == 5
     assert s["span_us"] == 100 and s["busy_us"] == 15 + 30 + 5 + 5 and s["busy_fraction"] == pytest.approx(0.55)
     assert (s["kernels"], s["kernel_us"], s["copies"], s["copy_us"]) == (4, 55.0, 1, 5.0)
@@ -271,7 +271,7 @@ def test_device_time_summary_reads_busy_time_and_top_kernels(tmp_path):
     assert s["top"][1]["hlo_op"] == "fusion.1" and s["top"][1]["mean_us"] == pytest.approx(25 / 3)
     with gzip.open(d / "host.trace.json.gz", "wt") as f:
         json.dump({"traceEvents": meta + [x(2, "PjitFunction(chunk)", 0, 1000)]}, f)
-    assert bench.device_time_summary(tmp_path) == {"trace": str(d / "host.trace.json.gz"),
+    assert device_trace.summary(tmp_path) == {"trace": str(d / "host.trace.json.gz"),
                                                     "device_processes": ["/device:GPU:0"], "events": 0}
     with pytest.raises(ValueError, match="no \\*.trace.json.gz"):
-        bench.device_time_summary(tmp_path / "plugins" / "none")
+        device_trace.summary(tmp_path / "plugins" / "none")

@@ -19,7 +19,7 @@ compiler's, so it can run beside a campaign worker.
     python experiments/bench/profile_iteration.py --out $OUT/profile.json
 
 ``--trace`` runs one more chunk of each case under ``jax.profiler`` and records what the GPU did
-(``bench.device_time_summary``): the fraction of the chunk it was busy (the rest it waited on the host:
+(``device_trace.summary``): the fraction of the chunk it was busy (the rest it waited on the host:
 launches, while-loop conditions read back) and the kernels that took the most time. A latency-bound
 step shows a low busy fraction (then fewer launches or CUDA graphs pay); a high one says the kernels
 themselves are slow. Every kernel is one trace event, so trace short chunks (``--cycles 1``). The
@@ -42,7 +42,8 @@ import jax  # noqa: E402
 from lepjax import envs, replay  # noqa: E402
 from lepjax.agents import ddpg  # noqa: E402
 from lepjax.exploration import NOISE_NAMES  # noqa: E402
-from lepjax.experiments.bench import TrainCase, device_time_summary  # noqa: E402
+from lepjax.experiments import device_trace  # noqa: E402
+from lepjax.experiments.bench import TrainCase  # noqa: E402
 from lepjax.io import atomic_write_text, run_metadata  # noqa: E402
 
 
@@ -156,7 +157,7 @@ def _kernel_name(instruction: str) -> str:
 def time_by_loop(by_hlo_op: dict, loop_of: dict, kernel_us: float, by_hlo_op_kernel: dict = None) -> list:
     """Device kernel time per while-loop body, largest first: [{"loop", "us", "kernels" (events),
     "share" of ``kernel_us``}]; kernels outside every loop count as loop "(outside loops)", those the
-    program's instructions do not name as "(unattributed)". ``by_hlo_op``: ``device_time_summary``'s
+    program's instructions do not name as "(unattributed)". ``by_hlo_op``: ``device_trace.summary``'s
     {hlo_op: {"count", "total_us"}}. A kernel replayed from a command buffer names the buffer
     (``command_buffer_N``, not an HLO instruction) as its op, so with ``by_hlo_op_kernel`` ({hlo_op:
     {kernel: {"count", "total_us"}}}) such a kernel goes to the loop of the fusion its name is
@@ -239,7 +240,7 @@ def main(argv=None):
     ap.add_argument("--compile-only", action="store_true", help="lower + compile, record the times, run nothing")
     ap.add_argument("--trace", action="store_true",
                     help="also run one chunk per case under jax.profiler and record the devices' busy fraction "
-                         "and top kernels (bench.device_time_summary; use few --cycles: every kernel is an event)")
+                         "and top kernels (device_trace.summary; use few --cycles: every kernel is an event)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     t_start = time.time()
@@ -297,7 +298,7 @@ def main(argv=None):
         if args.trace:
             with tempfile.TemporaryDirectory() as d:
                 row["trace_chunk_s"] = c.trace_chunk(d)
-                row["device_trace"] = device_time_summary(d)
+                row["device_trace"] = device_trace.summary(d)
                 row["device_trace"].pop("trace")
             t = row["device_trace"]
             if t.get("by_hlo_op"):
