@@ -7,8 +7,12 @@ A lane is the same run in both folders but for the changed fields: the same trai
 instance, method and value (``lanes.Lane``). Per lane: the final and the best normalised return and
 the env steps of the first evaluation at the threshold, in each folder; per (figure, method, value):
 the runs, how many reached the threshold at all, the mean final and best returns, and the mean of
-the per-lane final differences with its standard error (paired: their std / sqrt(n), ddof 1). The
-fields that differ are read from the two ``campaign.json`` files.
+the per-lane final differences with its standard error (paired: their std / sqrt(n), ddof 1); per
+(figure, method) where a lane reaches the threshold, the env steps to it (a lane that never gets there
+counted at one evaluation past the end): the medians, how many lanes are later, the same or sooner,
+and the delay averaged over the values and seeds of each task instance, with its standard error over
+the instances (lanes of one instance share it, so they are not independent draws). The fields that
+differ are read from the two ``campaign.json`` files.
 """
 import argparse
 import sys
@@ -27,6 +31,37 @@ def _first(curve, steps, thr):
     hit = np.flatnonzero(np.asarray(curve) >= thr)
     return f"{int(steps[hit[0]]):,}" if hit.size else "never"
 
+
+def first_at_threshold(curve, steps, thr) -> float:
+    """Env steps of the first evaluation of ``curve`` (E,) at ``thr``; one evaluation past the last
+    (steps[-1] + its spacing) where none is."""
+    hit = np.flatnonzero(np.asarray(curve) >= thr)
+    steps = np.asarray(steps, float)
+    return float(steps[hit[0]]) if hit.size else float(steps[-1] + (steps[-1] - steps[-2]))
+
+
+def time_to_threshold_rows(lanes) -> list:
+    """The table rows of env steps to the threshold, per (fig, method): ``lanes`` is a list of
+    ((fig, method, value, instance, seed), first base, first here, reached base, reached here)."""
+    by = {}
+    for key, old, new, hit_old, hit_new in lanes:
+        by.setdefault(key[:2], []).append((key, old, new, hit_old, hit_new))
+    rows = []
+    for (fig, method), g in sorted(by.items()):
+        if not any(x[3] or x[4] for x in g):
+            continue
+        old, new = np.array([x[1] for x in g]), np.array([x[2] for x in g])
+        per_instance = {}
+        for key, o, n, _, _ in g:
+            per_instance.setdefault(key[3], []).append(n - o)
+        delay = np.array([np.mean(v) for _, v in sorted(per_instance.items())])
+        se = f"{delay.std(ddof=1) / np.sqrt(len(delay)):,.0f}" if len(delay) > 1 else "n/a"
+        values = ", ".join(f"{v:g}" for v in sorted({x[0][2] for x in g}))
+        rows.append(f"| {fig} | {method} | {values} | {len(g)} | {np.median(old):,.0f} / {np.median(new):,.0f} | "
+                    f"{int((new > old).sum())} / {int((new == old).sum())} / {int((new < old).sum())} | "
+                    f"{delay.mean():+,.0f} | {se} | {len(delay)} |")
+    return rows
+
 UNIT_LAYOUT = ("unit_parts", "unit_lanes", "unit_memory_gib")  # how lanes are cut into units: no lane's outcome
 
 
@@ -43,7 +78,7 @@ def compare(folder, base, preset: str = "paper") -> str:
     base_runs = {ln: (curves, j) for ln, _, curves, j in
                  (x for fig in ("fig3", "fig4", "fig5", "fig6") for x in collect.lanes_of(
                      collect.finished_train_units(base, base_cfg), fig))}
-    rows, groups = [], {}
+    rows, groups, firsts = [], {}, []
     for unit, curves in pilots.finished(folder, cfg):
         steps = np.asarray(curves["eval_steps"])
         for j, ln in enumerate(unit.lanes):
@@ -57,6 +92,8 @@ def compare(folder, base, preset: str = "paper") -> str:
                                 f"{new[-1]:.3f} | {old.max():.3f} | {new.max():.3f} | {_first(old, steps, thr)} | "
                                 f"{_first(new, steps, thr)} |"))
             groups.setdefault((ln.fig, ln.method, ln.value), []).append((old, new, thr))
+            firsts.append((order, first_at_threshold(old, steps, thr), first_at_threshold(new, steps, thr),
+                           bool((old >= thr).any()), bool((new >= thr).any())))
     if not rows:
         raise ValueError(f"{folder}: no finished pilot there has a lane that {base} has trained")
     what = ", ".join(f"`{k}` {v[0]} -> {v[1]}" for k, v in changed.items()) or "nothing"
@@ -76,6 +113,13 @@ def compare(folder, base, preset: str = "paper") -> str:
         lines.append(f"| {fig} | {method} | {value:g} | {len(g)} | {int((old >= thr).any(1).sum())} / "
                      f"{int((new >= thr).any(1).sum())} | {old[:, -1].mean():.3f} / {new[:, -1].mean():.3f} | "
                      f"{old.max(1).mean():.3f} / {new.max(1).mean():.3f} | {diff.mean():+.3f} | {se} |")
+    timing = time_to_threshold_rows(firsts)
+    if timing:
+        lines += ["", "Env steps to the threshold, where a lane reaches it (never: one evaluation past the end); "
+                  "the delay is here - base, averaged over the lanes of each instance, its s.e. over the instances:",
+                  "", "| fig | method | values | runs | median (base / here) | later / same / sooner here | "
+                  "mean delay per instance | its s.e. | instances |", "|---|---|---|---:|---|---|---:|---:|---:|",
+                  *timing]
     lines += ["", "Per lane (normalised return; the first evaluation at the threshold in env steps):", "",
               "| fig | method | value | instance | final base | final here | best base | best here | first base | "
               "first here |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",

@@ -436,6 +436,32 @@ def test_compare_sensitivity_gives_the_paired_standard_error_and_orders_instance
 
 
 
+def test_compare_sensitivity_times_the_threshold_per_instance_from_its_lane_rows():
+    """The committed 64-envs folder's fig 3 LEP lanes (4 h x 6 instances): the time-to-threshold row's
+    medians, later / same / sooner counts and per-instance mean delay with its s.e. over instances,
+    recomputed here from the per-lane rows ("never" counted one evaluation past the end)."""
+    sys.path.insert(0, str(REPO / "experiments"))
+    import compare_sensitivity
+
+    assert compare_sensitivity.first_at_threshold([0.1, 0.8, 0.9], [10, 20, 30], 0.8) == 20
+    assert compare_sensitivity.first_at_threshold([0.1, 0.2, 0.3], [10, 20, 30], 0.8) == 40
+    text = compare_sensitivity.compare(REPO / "experiments/results/sensitivity/ddpg_num_envs_64",
+                                       REPO / "experiments/results/paper")
+    cells = [r.split("|")[1:-1] for r in text.splitlines() if r.startswith("| fig3 | lep | ")]
+    lanes = [c for c in cells if len(c) == 10]
+    (timing,) = [c for c in cells if len(c) == 9 and "," in c[2]]
+    num = lambda x: 1_075_200.0 if x.strip() == "never" else float(x.replace(",", ""))
+    old, new = np.array([num(c[8]) for c in lanes]), np.array([num(c[9]) for c in lanes])
+    instances = np.array([int(c[3]) for c in lanes])
+    delay = np.array([(new - old)[instances == i].mean() for i in sorted(set(instances))])
+    assert len(lanes) == int(timing[3]) == 24 and int(timing[8]) == len(delay) == 6
+    assert timing[4].strip() == f"{np.median(old):,.0f} / {np.median(new):,.0f}"
+    assert timing[5].strip() == f"{(new > old).sum()} / {(new == old).sum()} / {(new < old).sum()}"
+    assert abs(float(timing[6].replace(",", "")) - delay.mean()) < 1
+    assert abs(float(timing[7].replace(",", "")) - delay.std(ddof=1) / np.sqrt(len(delay))) < 1
+    assert "| fig4 | lep | 100 | 6 | 1,075,200" not in text  # no lane there reaches the threshold: no row
+
+
 def test_compare_sensitivity_names_the_lillicrap_change_and_how_to_rerun_it():
     """A paper3 sensitivity folder (the committed ``lillicrap_tau_0.01``): the changed preset field
     is named, and the command it prints carries the preset it needs."""
