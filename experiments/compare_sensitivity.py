@@ -11,8 +11,10 @@ the per-lane final differences with its standard error (paired: their std / sqrt
 (figure, method) where a lane reaches the threshold, the env steps to it (a lane that never gets there
 counted at one evaluation past the end): the medians, how many lanes are later, the same or sooner,
 and the delay averaged over the values and seeds of each task instance, with its standard error over
-the instances (lanes of one instance share it, so they are not independent draws). The fields that
-differ are read from the two ``campaign.json`` files.
+the instances (lanes of one instance share it, so they are not independent draws); and per figure,
+LEP's RMST speed-up over each other DDPG row and P(LEP > it) of the final return in each protocol,
+with RESULTS.md's cluster-bootstrap CIs, on the pilots' lanes (does the change move the verdict?).
+The fields that differ are read from the two ``campaign.json`` files.
 """
 import argparse
 import sys
@@ -20,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lepjax.experiments import campaign, collect, pilots
+from lepjax.experiments import campaign, collect, pilots, report
 from lepjax.io import atomic_write_text, check_writable
 
 
@@ -62,6 +64,36 @@ def time_to_threshold_rows(lanes) -> list:
                     f"{delay.mean():+,.0f} | {se} | {len(delay)} |")
     return rows
 
+
+def speedup_rows(lanes) -> list:
+    """The table rows of LEP's speed-up over each other DDPG row of its figure, in each protocol:
+    ``lanes`` is a list of (fig, method, value, instance, steps (G,), curve base (G,), curve here (G,),
+    threshold). The statistic and CIs of RESULTS.md's verdicts (``report.compare``: RMST speed-up and
+    P(LEP > it) of the final return, cluster bootstrap over instances), on these lanes only."""
+    by = {}
+    for fig, method, value, instance, steps, old, new, thr in lanes:
+        by.setdefault((fig, method, value), []).append((instance, np.asarray(steps), old, new, thr))
+    rows = []
+    for (fig, method, value), g in sorted(by.items()):
+        for (fig_b, method_b, value_b), g_b in sorted(by.items()):
+            if method != "lep" or fig_b != fig or method_b == "lep":
+                continue
+            steps = g[0][1]
+            if any(x[1].shape != steps.shape or np.any(x[1] != steps) for x in g + g_b):
+                raise ValueError(f"{fig}: the lanes of LEP h {value:g} and {method_b} {value_b:g} are evaluated "
+                                 "at different env steps; their speed-up needs one grid")
+            cells = []
+            for k in (2, 3):  # base, here
+                pair = [(np.array([x[k] for x in grp]), np.array([x[0] for x in grp])) for grp in (g_b, g)]
+                c = report.compare(steps, pair[0], pair[1], float(g[0][4]))
+                cells.append(c)
+            ci = lambda d: f"{d['estimate']:.2f} [{d['lo']:.2f}, {d['hi']:.2f}]"  # noqa: E731
+            rows.append(f"| {fig} | LEP h {value:g} | {method_b} {value_b:g} | {len(g)} / {len(g_b)} | "
+                        f"{ci(cells[0]['speedup_rmst'])} | {ci(cells[1]['speedup_rmst'])} | "
+                        f"{ci(cells[0]['prob_improvement_final'])} | {ci(cells[1]['prob_improvement_final'])} |")
+    return rows
+
+
 UNIT_LAYOUT = ("unit_parts", "unit_lanes", "unit_memory_gib")  # how lanes are cut into units: no lane's outcome
 
 
@@ -78,7 +110,7 @@ def compare(folder, base, preset: str = "paper") -> str:
     base_runs = {ln: (curves, j) for ln, _, curves, j in
                  (x for fig in ("fig3", "fig4", "fig5", "fig6") for x in collect.lanes_of(
                      collect.finished_train_units(base, base_cfg), fig))}
-    rows, groups, firsts = [], {}, []
+    rows, groups, firsts, speeds = [], {}, [], []
     for unit, curves in pilots.finished(folder, cfg):
         steps = np.asarray(curves["eval_steps"])
         for j, ln in enumerate(unit.lanes):
@@ -94,6 +126,7 @@ def compare(folder, base, preset: str = "paper") -> str:
             groups.setdefault((ln.fig, ln.method, ln.value), []).append((old, new, thr))
             firsts.append((order, first_at_threshold(old, steps, thr), first_at_threshold(new, steps, thr),
                            bool((old >= thr).any()), bool((new >= thr).any())))
+            speeds.append((ln.fig, ln.method, ln.value, ln.instance, steps, old, new, thr))
     if not rows:
         raise ValueError(f"{folder}: no finished pilot there has a lane that {base} has trained")
     what = ", ".join(f"`{k}` {v[0]} -> {v[1]}" for k, v in changed.items()) or "nothing"
@@ -120,6 +153,13 @@ def compare(folder, base, preset: str = "paper") -> str:
                   "", "| fig | method | values | runs | median (base / here) | later / same / sooner here | "
                   "mean delay per instance | its s.e. | instances |", "|---|---|---|---:|---|---|---:|---:|---:|",
                   *timing]
+    speed = speedup_rows(speeds)
+    if speed:
+        lines += ["", "LEP against each other DDPG row of its figure, on these lanes in each protocol: the RMST "
+                  "speed-up (> 1: LEP reaches the threshold sooner) and P(LEP > it) of the final return, 95 % "
+                  "cluster-bootstrap CIs over instances (RESULTS.md's statistic):", "",
+                  "| fig | LEP | against | runs (LEP / it) | speed-up base | speed-up here | P(LEP > it) base | "
+                  "P(LEP > it) here |", "|---|---|---|---|---|---|---|---|", *speed]
     lines += ["", "Per lane (normalised return; the first evaluation at the threshold in env steps):", "",
               "| fig | method | value | instance | final base | final here | best base | best here | first base | "
               "first here |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",

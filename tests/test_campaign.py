@@ -462,6 +462,29 @@ def test_compare_sensitivity_times_the_threshold_per_instance_from_its_lane_rows
     assert "| fig4 | lep | 100 | 6 | 1,075,200" not in text  # no lane there reaches the threshold: no row
 
 
+def test_compare_sensitivity_gives_lep_speed_up_in_each_protocol_as_the_ratio_of_mean_times():
+    """speedup_rows: LEP against Gaussian on lanes that all reach the threshold, so the RMST is the
+    mean first time at it and the speed-up mean(Gaussian) / mean(LEP): 1 in the base protocol (the same
+    times), 2 here (LEP twice as soon); a lane on another evaluation grid is refused."""
+    sys.path.insert(0, str(REPO / "experiments"))
+    import compare_sensitivity
+
+    steps = np.arange(1, 9) * 100.0
+    hit = lambda i: np.where(np.arange(8) >= i, 0.9, 0.1)  # noqa: E731  first at the threshold: steps[i]
+    lanes = []
+    for inst, (g, l_here) in enumerate([(3, 1), (5, 2), (7, 3)]):
+        lanes.append(("fig3", "gaussian", 0.5, inst, steps, hit(g), hit(g), 0.8))
+        lanes.append(("fig3", "lep", 10.0, inst, steps, hit(g), hit(l_here), 0.8))
+    (row,) = compare_sensitivity.speedup_rows(lanes)
+    cells = [c.strip() for c in row.split("|")[1:-1]]
+    assert cells[:4] == ["fig3", "LEP h 10", "gaussian 0.5", "3 / 3"]
+    assert cells[4].startswith("1.00 [1.00, 1.00]")
+    assert float(cells[5].split()[0]) == round(np.mean(steps[[3, 5, 7]]) / np.mean(steps[[1, 2, 3]]), 2)
+    lanes.append(("fig3", "gaussian", 0.5, 3, steps * 2, hit(3), hit(3), 0.8))
+    with pytest.raises(ValueError, match="different env steps"):
+        compare_sensitivity.speedup_rows(lanes)
+
+
 def test_compare_sensitivity_names_the_lillicrap_change_and_how_to_rerun_it():
     """A paper3 sensitivity folder (the committed ``lillicrap_tau_0.01``): the changed preset field
     is named, and the command it prints carries the preset it needs."""
