@@ -13,7 +13,8 @@ counted at one evaluation past the end): the medians, how many lanes are later, 
 and the delay averaged over the values and seeds of each task instance, with its standard error over
 the instances (lanes of one instance share it, so they are not independent draws); and per figure,
 LEP's RMST speed-up over each other DDPG row and P(LEP > it) of the final return in each protocol,
-with RESULTS.md's cluster-bootstrap CIs, on the pilots' lanes (does the change move the verdict?).
+with RESULTS.md's cluster-bootstrap CIs, on the pilots' lanes, all seeds and each (does the change
+move the verdict?).
 The fields that differ are read from the two ``campaign.json`` files.
 """
 import argparse
@@ -66,31 +67,35 @@ def time_to_threshold_rows(lanes) -> list:
 
 
 def speedup_rows(lanes) -> list:
-    """The table rows of LEP's speed-up over each other DDPG row of its figure, in each protocol:
-    ``lanes`` is a list of (fig, method, value, instance, steps (G,), curve base (G,), curve here (G,),
-    threshold). The statistic and CIs of RESULTS.md's verdicts (``report.compare``: RMST speed-up and
-    P(LEP > it) of the final return, cluster bootstrap over instances), on these lanes only."""
+    """The table rows of LEP's speed-up over each other DDPG row of its figure, in each protocol, on all
+    seeds and, where there are several, on each seed's lanes: ``lanes`` is a list of (fig, method,
+    value, instance, seed, steps (G,), curve base (G,), curve here (G,), threshold). The statistic and
+    CIs of RESULTS.md's verdicts (``report.compare``: RMST speed-up and P(LEP > it) of the final return,
+    cluster bootstrap over instances), on these lanes only, of the (instance, seed) pairs both rows have."""
     by = {}
-    for fig, method, value, instance, steps, old, new, thr in lanes:
-        by.setdefault((fig, method, value), []).append((instance, np.asarray(steps), old, new, thr))
+    for fig, method, value, instance, seed, steps, old, new, thr in lanes:
+        by.setdefault((fig, method, value), []).append((instance, seed, np.asarray(steps), old, new, thr))
+    ci = lambda d: f"{d['estimate']:.2f} [{d['lo']:.2f}, {d['hi']:.2f}]"  # noqa: E731
     rows = []
-    for (fig, method, value), g in sorted(by.items()):
-        for (fig_b, method_b, value_b), g_b in sorted(by.items()):
+    for (fig, method, value), g_all in sorted(by.items()):
+        for (fig_b, method_b, value_b), gb_all in sorted(by.items()):
             if method != "lep" or fig_b != fig or method_b == "lep":
                 continue
-            steps = g[0][1]
-            if any(x[1].shape != steps.shape or np.any(x[1] != steps) for x in g + g_b):
+            steps = g_all[0][2]
+            if any(x[2].shape != steps.shape or np.any(x[2] != steps) for x in g_all + gb_all):
                 raise ValueError(f"{fig}: the lanes of LEP h {value:g} and {method_b} {value_b:g} are evaluated "
                                  "at different env steps; their speed-up needs one grid")
-            cells = []
-            for k in (2, 3):  # base, here
-                pair = [(np.array([x[k] for x in grp]), np.array([x[0] for x in grp])) for grp in (g_b, g)]
-                c = report.compare(steps, pair[0], pair[1], float(g[0][4]))
-                cells.append(c)
-            ci = lambda d: f"{d['estimate']:.2f} [{d['lo']:.2f}, {d['hi']:.2f}]"  # noqa: E731
-            rows.append(f"| {fig} | LEP h {value:g} | {method_b} {value_b:g} | {len(g)} / {len(g_b)} | "
-                        f"{ci(cells[0]['speedup_rmst'])} | {ci(cells[1]['speedup_rmst'])} | "
-                        f"{ci(cells[0]['prob_improvement_final'])} | {ci(cells[1]['prob_improvement_final'])} |")
+            both = {x[:2] for x in g_all} & {x[:2] for x in gb_all}  # the (instance, seed) pairs of both rows
+            seeds = sorted({sd for _, sd in both})
+            for which in ["all"] + (seeds if len(seeds) > 1 else []):
+                g, g_b = ([x for x in grp if x[:2] in both and which in ("all", x[1])] for grp in (g_all, gb_all))
+                cells = []
+                for k in (3, 4):  # base, here
+                    pair = [(np.array([x[k] for x in grp]), np.array([x[0] for x in grp])) for grp in (g_b, g)]
+                    cells.append(report.compare(steps, pair[0], pair[1], float(g[0][5])))
+                rows.append(f"| {fig} | LEP h {value:g} | {method_b} {value_b:g} | {which} | {len(g)} / {len(g_b)} | "
+                            f"{ci(cells[0]['speedup_rmst'])} | {ci(cells[1]['speedup_rmst'])} | "
+                            f"{ci(cells[0]['prob_improvement_final'])} | {ci(cells[1]['prob_improvement_final'])} |")
     return rows
 
 
@@ -126,7 +131,7 @@ def compare(folder, base, preset: str = "paper") -> str:
             groups.setdefault((ln.fig, ln.method, ln.value), []).append((old, new, thr))
             firsts.append((order, first_at_threshold(old, steps, thr), first_at_threshold(new, steps, thr),
                            bool((old >= thr).any()), bool((new >= thr).any())))
-            speeds.append((ln.fig, ln.method, ln.value, ln.instance, steps, old, new, thr))
+            speeds.append((ln.fig, ln.method, ln.value, ln.instance, ln.seed, steps, old, new, thr))
     if not rows:
         raise ValueError(f"{folder}: no finished pilot there has a lane that {base} has trained")
     what = ", ".join(f"`{k}` {v[0]} -> {v[1]}" for k, v in changed.items()) or "nothing"
@@ -157,9 +162,9 @@ def compare(folder, base, preset: str = "paper") -> str:
     if speed:
         lines += ["", "LEP against each other DDPG row of its figure, on these lanes in each protocol: the RMST "
                   "speed-up (> 1: LEP reaches the threshold sooner) and P(LEP > it) of the final return, 95 % "
-                  "cluster-bootstrap CIs over instances (RESULTS.md's statistic):", "",
-                  "| fig | LEP | against | runs (LEP / it) | speed-up base | speed-up here | P(LEP > it) base | "
-                  "P(LEP > it) here |", "|---|---|---|---|---|---|---|---|", *speed]
+                  "cluster-bootstrap CIs over instances (RESULTS.md's statistic), on all seeds and on each:", "",
+                  "| fig | LEP | against | seeds | runs (LEP / it) | speed-up base | speed-up here | P(LEP > it) base | "
+                  "P(LEP > it) here |", "|---|---|---|---|---|---|---|---|---|", *speed]
     lines += ["", "Per lane (normalised return; the first evaluation at the threshold in env steps):", "",
               "| fig | method | value | instance | final base | final here | best base | best here | first base | "
               "first here |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",

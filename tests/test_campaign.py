@@ -465,7 +465,9 @@ def test_compare_sensitivity_times_the_threshold_per_instance_from_its_lane_rows
 def test_compare_sensitivity_gives_lep_speed_up_in_each_protocol_as_the_ratio_of_mean_times():
     """speedup_rows: LEP against Gaussian on lanes that all reach the threshold, so the RMST is the
     mean first time at it and the speed-up mean(Gaussian) / mean(LEP): 1 in the base protocol (the same
-    times), 2 here (LEP twice as soon); a lane on another evaluation grid is refused."""
+    times), 2 here on seed 0 (LEP twice as soon), 1 here on seed 1, their ratio on both; a row with
+    one lane is set against the other row's lane of its instance and seed; a lane on another evaluation grid is
+    refused."""
     sys.path.insert(0, str(REPO / "experiments"))
     import compare_sensitivity
 
@@ -473,14 +475,22 @@ def test_compare_sensitivity_gives_lep_speed_up_in_each_protocol_as_the_ratio_of
     hit = lambda i: np.where(np.arange(8) >= i, 0.9, 0.1)  # noqa: E731  first at the threshold: steps[i]
     lanes = []
     for inst, (g, l_here) in enumerate([(3, 1), (5, 2), (7, 3)]):
-        lanes.append(("fig3", "gaussian", 0.5, inst, steps, hit(g), hit(g), 0.8))
-        lanes.append(("fig3", "lep", 10.0, inst, steps, hit(g), hit(l_here), 0.8))
-    (row,) = compare_sensitivity.speedup_rows(lanes)
-    cells = [c.strip() for c in row.split("|")[1:-1]]
-    assert cells[:4] == ["fig3", "LEP h 10", "gaussian 0.5", "3 / 3"]
-    assert cells[4].startswith("1.00 [1.00, 1.00]")
-    assert float(cells[5].split()[0]) == round(np.mean(steps[[3, 5, 7]]) / np.mean(steps[[1, 2, 3]]), 2)
-    lanes.append(("fig3", "gaussian", 0.5, 3, steps * 2, hit(3), hit(3), 0.8))
+        lanes.append(("fig3", "gaussian", 0.5, inst, 0, steps, hit(g), hit(g), 0.8))
+        lanes.append(("fig3", "lep", 10.0, inst, 0, steps, hit(g), hit(l_here), 0.8))
+        lanes.append(("fig3", "gaussian", 0.5, inst, 1, steps, hit(g), hit(g), 0.8))
+        lanes.append(("fig3", "lep", 10.0, inst, 1, steps, hit(g), hit(g), 0.8))
+    rows = compare_sensitivity.speedup_rows(lanes)
+    cells = {r.split("|")[4].strip(): [c.strip() for c in r.split("|")[1:-1]] for r in rows}
+    assert sorted(cells) == ["0", "1", "all"] and len(rows) == 3
+    assert cells["all"][:5] == ["fig3", "LEP h 10", "gaussian 0.5", "all", "6 / 6"]
+    assert all(c[5].startswith("1.00 [1.00, 1.00]") for c in cells.values())
+    t_g, t_l = steps[[3, 5, 7]], steps[[1, 2, 3]]
+    assert float(cells["0"][6].split()[0]) == round(t_g.mean() / t_l.mean(), 2)
+    assert cells["1"][6].startswith("1.00 [1.00, 1.00]")
+    assert float(cells["all"][6].split()[0]) == round(2 * t_g.mean() / (t_l.mean() + t_g.mean()), 2)
+    (only_0,) = compare_sensitivity.speedup_rows(lanes + [("fig3", "lep", 25.0, 0, 0, steps, hit(3), hit(1), 0.8)])[3:]
+    assert "| LEP h 25 | gaussian 0.5 | all | 1 / 1 |" in only_0  # Gaussian's lane of LEP h 25's instance and seed
+    lanes.append(("fig3", "gaussian", 0.5, 3, 0, steps * 2, hit(3), hit(3), 0.8))
     with pytest.raises(ValueError, match="different env steps"):
         compare_sensitivity.speedup_rows(lanes)
 
