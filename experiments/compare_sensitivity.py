@@ -12,7 +12,7 @@ the per-lane final differences with its standard error (paired: their std / sqrt
 counted at one evaluation past the end): the medians, how many lanes are later, the same or sooner,
 and the delay averaged over the values and seeds of each task instance, with its standard error over
 the instances (lanes of one instance share it, so they are not independent draws); and per figure,
-LEP's RMST speed-up over each other DDPG row and P(LEP > it) of the final return in each protocol,
+LEP's RMST speed-up over each other row and P(LEP > it) of the final return in each protocol,
 with RESULTS.md's cluster-bootstrap CIs, on the pilots' lanes, all seeds and each (does the change
 move the verdict?).
 The fields that differ are read from the two ``campaign.json`` files.
@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from lepjax.experiments import campaign, collect, pilots, report
+from lepjax.experiments.results import _ci as ci
 from lepjax.io import atomic_write_text, check_writable
 
 
@@ -67,7 +68,7 @@ def time_to_threshold_rows(lanes) -> list:
 
 
 def speedup_rows(lanes) -> list:
-    """The table rows of LEP's speed-up over each other DDPG row of its figure, in each protocol, on all
+    """The table rows of LEP's speed-up over each other row (method, value) of its figure, in each protocol, on all
     seeds and, where there are several, on each seed's lanes: ``lanes`` is a list of (fig, method,
     value, instance, seed, steps (G,), curve base (G,), curve here (G,), threshold). The statistic and
     CIs of RESULTS.md's verdicts (``report.compare``: RMST speed-up and P(LEP > it) of the final return,
@@ -75,7 +76,6 @@ def speedup_rows(lanes) -> list:
     by = {}
     for fig, method, value, instance, seed, steps, old, new, thr in lanes:
         by.setdefault((fig, method, value), []).append((instance, seed, np.asarray(steps), old, new, thr))
-    ci = lambda d: f"{d['estimate']:.2f} [{d['lo']:.2f}, {d['hi']:.2f}]"  # noqa: E731
     rows = []
     for (fig, method, value), g_all in sorted(by.items()):
         for (fig_b, method_b, value_b), gb_all in sorted(by.items()):
@@ -160,7 +160,7 @@ def compare(folder, base, preset: str = "paper") -> str:
                   *timing]
     speed = speedup_rows(speeds)
     if speed:
-        lines += ["", "LEP against each other DDPG row of its figure, on these lanes in each protocol: the RMST "
+        lines += ["", "LEP against each other row of its figure, on these lanes in each protocol: the RMST "
                   "speed-up (> 1: LEP reaches the threshold sooner) and P(LEP > it) of the final return, 95 % "
                   "cluster-bootstrap CIs over instances (RESULTS.md's statistic), on all seeds and on each:", "",
                   "| fig | LEP | against | seeds | runs (LEP / it) | speed-up base | speed-up here | P(LEP > it) base | "

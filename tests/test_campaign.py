@@ -466,8 +466,8 @@ def test_compare_sensitivity_gives_lep_speed_up_in_each_protocol_as_the_ratio_of
     """speedup_rows: LEP against Gaussian on lanes that all reach the threshold, so the RMST is the
     mean first time at it and the speed-up mean(Gaussian) / mean(LEP): 1 in the base protocol (the same
     times), 2 here on seed 0 (LEP twice as soon), 1 here on seed 1, their ratio on both; a row with
-    one lane is set against the other row's lane of its instance and seed; a lane on another evaluation grid is
-    refused."""
+    one lane is set against the other row's lane of its instance and seed; a lane on another
+    evaluation grid is refused."""
     sys.path.insert(0, str(REPO / "experiments"))
     import compare_sensitivity
 
