@@ -12,18 +12,20 @@ Variants (joined with '+', e.g. ``owngrav+it4``), all relative to the shipped mo
               physics step, torque clipped by us. Same physics to float rounding.
   itN         solver iterations = N (N > 1 wraps MJX's Newton solver in a ``while_loop``).
   lsN         line-search iterations = N.
+  chol        MJX's dense Cholesky factor / solve written out element by element
+              (``lepjax.envs.small_cholesky``): the same physics to float rounding, no cuSOLVER calls.
 
 XLA flags (e.g. CUDA-graph command buffers) are process-wide: run the script once per flag set.
 
     python experiments/bench/probe_physics.py --variants base it4 owngrav+it4 --tasks force:contact --batches 32 4096
 """
 import argparse
+import contextlib
 import json
 import os
 import platform
 import sys
 import time
-from pathlib import Path
 
 import bench_env as B  # noqa: E402  (its sibling script; imports lepjax, which sets XLA_FLAGS)
 import jax  # noqa: E402
@@ -34,6 +36,7 @@ from mujoco import mjx  # noqa: E402
 
 from lepjax.envs import arm as A  # noqa: E402
 from lepjax.envs.kuka import KukaEnv  # noqa: E402
+from lepjax.envs.small_cholesky import unrolled_cholesky  # noqa: E402
 
 
 class VariantEnv(KukaEnv):
@@ -44,6 +47,7 @@ class VariantEnv(KukaEnv):
         self.variant = variant
         parts = variant.split("+")
         self.owngrav = "owngrav" in parts
+        self.chol = "chol" in parts
         spec = mujoco.MjSpec.from_file(str(A.TABLE_XML))  # the scene every task's env uses (arm.py)
         if self.owngrav:  # ngravcomp is fixed at compile time: change the spec, not the model
             for body in spec.bodies:
@@ -52,7 +56,7 @@ class VariantEnv(KukaEnv):
                 joint.actgravcomp = False
         m = spec.compile()
         for part in parts:
-            if part in ("base", "owngrav"):
+            if part in ("base", "owngrav", "chol"):
                 continue
             if part.startswith("it"):
                 m.opt.iterations = int(part[2:])
@@ -63,6 +67,10 @@ class VariantEnv(KukaEnv):
         self.mj_model = m
         self.mjx_model = mjx.put_model(m)
         self.arm.mj_model, self.arm.mjx_model = m, self.mjx_model
+
+    def step(self, key, state, action, params):
+        with unrolled_cholesky() if self.chol else contextlib.nullcontext():  # the swap is traced in
+            return super().step(key, state, action, params)
 
     def physics_step(self, d, action):
         if not self.owngrav:

@@ -1,0 +1,70 @@
+"""A Cholesky factorisation and solve written out element by element, for MJX's small dense matrices.
+
+MJX factorises the arm's 7 x 7 mass matrix (``smooth.factor_m``), its implicit-fast integrator's
+M - dt D (``forward.implicit``) and the Newton solver's Hessian (``solver._update_gradient``) with
+``jax.scipy.linalg.cho_factor`` / ``cho_solve``. On a GPU each is a batched cuSOLVER potrf and two
+trsm with their pointer set-up, about 11 kernels per env step and 15 % of its kernel time (BENCHMARKS.md,
+"The traced profile"). Written out, the n (n + 1) / 2 entries of the factor are plain arithmetic that
+XLA fuses with its neighbours. The same factor up to float rounding (tests/test_small_cholesky.py).
+
+``unrolled_cholesky()`` swaps the two functions while a program is traced (the swap is in the jaxpr,
+so it is needed only around the trace); matrices larger than ``MAX_UNROLLED_N`` keep jax's.
+"""
+import contextlib
+
+import jax
+import jax.numpy as jnp
+
+MAX_UNROLLED_N = 16  # the unrolled factor costs n^3 / 6 traced ops: the arm's n = 7 is 57
+
+
+def cholesky_upper(a: jax.Array) -> jax.Array:
+    """The upper factor U (n, n) of a symmetric positive definite ``a`` (n, n), a = U^T U; zeros below
+    the diagonal (as ``cho_factor(a, lower=False)``; a matrix that is not positive definite gives NaN)."""
+    n = a.shape[-1]
+    lower = [[None] * n for _ in range(n)]  # lower[i][j] = L[i, j], i >= j
+    for j in range(n):
+        d = jnp.sqrt(a[j, j] - sum((lower[j][k] ** 2 for k in range(j)), jnp.zeros_like(a[j, j])))
+        lower[j][j] = d
+        for i in range(j + 1, n):
+            lower[i][j] = (a[i, j] - sum((lower[i][k] * lower[j][k] for k in range(j)),
+                                         jnp.zeros_like(a[i, j]))) / d
+    zero = jnp.zeros_like(a[0, 0])
+    return jnp.stack([jnp.stack([lower[j][i] if j >= i else zero for j in range(n)]) for i in range(n)])
+
+
+def cho_solve_upper(u: jax.Array, b: jax.Array) -> jax.Array:
+    """x (n,) or (n, k) with U^T U x = b, ``u`` (n, n) upper: forward then back substitution."""
+    n = u.shape[-1]
+    y = []
+    for i in range(n):  # U^T y = b
+        y.append((b[i] - sum((u[k, i] * y[k] for k in range(i)), jnp.zeros_like(b[i]))) / u[i, i])
+    x = [None] * n
+    for i in reversed(range(n)):  # U x = y
+        x[i] = (y[i] - sum((u[i, k] * x[k] for k in range(i + 1, n)), jnp.zeros_like(b[i]))) / u[i, i]
+    return jnp.stack(x)
+
+
+@contextlib.contextmanager
+def unrolled_cholesky():
+    """While active, ``jax.scipy.linalg.cho_factor`` / ``cho_solve`` on matrices of at most
+    ``MAX_UNROLLED_N`` rows are the unrolled ones (the upper factor: MJX's convention)."""
+    linalg = jax.scipy.linalg
+    factor, solve = linalg.cho_factor, linalg.cho_solve
+
+    def cho_factor(a, lower=False, overwrite_a=False, check_finite=True):
+        if lower or a.ndim != 2 or a.shape[-1] > MAX_UNROLLED_N:
+            return factor(a, lower=lower, overwrite_a=overwrite_a, check_finite=check_finite)
+        return cholesky_upper(a), False
+
+    def cho_solve(c_and_lower, b, overwrite_b=False, check_finite=True):
+        c, lower = c_and_lower
+        if lower or c.ndim != 2 or c.shape[-1] > MAX_UNROLLED_N or b.shape[0] != c.shape[-1]:
+            return solve(c_and_lower, b, overwrite_b=overwrite_b, check_finite=check_finite)
+        return cho_solve_upper(c, b)
+
+    linalg.cho_factor, linalg.cho_solve = cho_factor, cho_solve
+    try:
+        yield
+    finally:
+        linalg.cho_factor, linalg.cho_solve = factor, solve
