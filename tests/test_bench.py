@@ -225,15 +225,18 @@ def test_bench_lep_fit_times_both_fits_and_refuses_a_bad_chunk(tmp_path):
 
 def test_probe_physics_times_a_table_free_task(tmp_path, monkeypatch):
     """``probe_physics`` builds every variant from the scene with the table, which every task's env uses:
-    a reach row (no table contact) is timed, where the arm-alone model once raised an IndexError."""
+    a reach row (no table contact) is timed, where the arm-alone model once raised an IndexError; the
+    written-out Cholesky gives the same rewards; each row counts its kernels per loop body."""
 
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "experiments" / "bench"))
     out = tmp_path / "physics.json"
     assert _bench_script("probe_physics").main(
-        ["--variants", "base", "--tasks", "reach", "--batches", "2", "--chunk", "2", "--target-s", "0.001",
+        ["--variants", "base", "chol", "--tasks", "reach", "--batches", "2", "--chunk", "2", "--target-s", "0.001",
          "--max-chunks", "1", "--repeats", "1", "--out", str(out)]) == 0
-    (row,) = json.loads(out.read_text())["rows"]
-    assert (row["task"], row["batch"], row["contact_frac"]) == ("reach", 2, 0.0) and row["ms_per_ctrl_step"] > 0
+    base, chol = json.loads(out.read_text())["rows"]
+    assert (base["task"], base["batch"], base["contact_frac"]) == ("reach", 2, 0.0) and base["ms_per_ctrl_step"] > 0
+    assert chol["variant"] == "chol" and chol["reward_mean"] == pytest.approx(base["reward_mean"], rel=1e-4)
+    assert all(len(r["kernels_per_loop_body"]) >= 2 for r in (base, chol))  # the control step and its physics
 
 
 def test_a_train_case_takes_the_ddpg_preset():

@@ -2,7 +2,9 @@
 
 Each variant is the lepjax env with one physics setting changed; every (variant, task, B) is one
 jitted program from ``bench_env.env_program`` (random actions drawn inside the program, no host
-transfer), timed as the median of ``--repeats`` calls of about ``--target-s`` each.
+transfer), timed as the median of ``--repeats`` calls of about ``--target-s`` each; its compiled
+kernels are counted per while-loop body (``profile_iteration.kernel_counts``: the control step, its
+physics steps, ...).
 
 Variants (joined with '+', e.g. ``owngrav+it4``), all relative to the shipped model:
   base        the env as shipped (Newton with the MJCF's iterations, gravity compensation inside
@@ -28,6 +30,7 @@ import sys
 import time
 
 import bench_env as B  # noqa: E402  (its sibling script; imports lepjax, which sets XLA_FLAGS)
+import profile_iteration as PI  # noqa: E402  (sibling: kernel counts of a compiled program)
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import mujoco  # noqa: E402
@@ -88,6 +91,7 @@ def time_program(env, batch, start, args):
     t0 = time.perf_counter()
     compiled = prog.lower(states, params, key, 1).compile()
     compile_s = time.perf_counter() - t0
+    kernels = [body["kernels"] for body in PI.kernel_counts(compiled)["loop_bodies"]]
     jax.block_until_ready(compiled(states, params, key, 1))
     t0 = time.perf_counter()
     jax.block_until_ready(compiled(states, params, key, 2))
@@ -98,7 +102,7 @@ def time_program(env, batch, start, args):
     return {
         "variant": env.variant, "task": env.task, "start": start, "batch": batch,
         "ctrl_steps_per_s": batch * steps / t, "ms_per_ctrl_step": 1e3 * t / steps,
-        "compile_s": compile_s, "timed_steps": steps, "times_s": times,
+        "compile_s": compile_s, "kernels_per_loop_body": kernels, "timed_steps": steps, "times_s": times,
         "contact_frac": float(out[2]) / (batch * steps) if start == "contact" else 0.0,
         "reward_mean": float(out[1]) / (batch * steps),
     }
@@ -130,7 +134,8 @@ def main(argv=None):
                 rows.append(r)
                 print(f"{args.tag:>8} {variant:>14} {spec:>14} B={batch:<6} {r['ctrl_steps_per_s']:>12,.0f} ctrl/s "
                       f"{r['ms_per_ctrl_step']:8.3f} ms/step  compile {r['compile_s']:.1f} s  "
-                      f"contact {r['contact_frac']:.2f}", flush=True)
+                      f"contact {r['contact_frac']:.2f}  kernels per loop body {r['kernels_per_loop_body'][:4]}",
+                      flush=True)
                 if args.out:
                     tmp = args.out + ".tmp"
                     with open(tmp, "w") as f:

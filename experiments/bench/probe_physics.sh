@@ -1,19 +1,14 @@
 #!/bin/bash
-# One device call: physics-variant probe of the env step on the GPU (experiments/bench/probe_physics.py),
-# default XLA flags, then with CUDA-graph command buffers that also capture while loops / conditionals.
-# run(carry=[".whl"], timeout_s=590): bash experiments/bench/probe_physics.sh
+# One device call: physics variants of the env step on the GPU (experiments/bench/probe_physics.py),
+# alone on the GPU, each against the shipped env in the same process; rows in $OUT/probe_physics.json.
+#   run(carry=[".whl"], timeout_s=LIMIT_S + 40): LIMIT_S=250 bash experiments/bench/probe_physics.sh
+# VARIANTS (default "base chol": MJX's Cholesky cuSOLVER calls against the written-out factor), TASKS
+# (default force:contact, the tip on the table), BATCHES (default 5824 23296: a 364-lane unit's envs at
+# 16 and at 64 envs per lane). Every (variant, batch) compiles cold, about 25 s on an H100.
 T0=$(date +%s)
 source experiments/device/gpu_env.sh  # the carried wheels, the GPU's name
-export LEPJAX_CACHE_DIR=/tmp/jc
-left() { echo $(( ${1} - ($(date +%s) - T0) )); }
-P="python3 experiments/bench/probe_physics.py --target-s 0.5 --repeats 3"
-timeout $(left 250) $P --variants base gravcomp+it1 --tasks force:contact --batches 32 8192 65536 \
-  --tag default --out $OUT/probe_default.json 2>&1 | grep -v "import warp\|mujoco_warp"
-timeout $(left 330) $P --variants gravcomp it1 --tasks force:contact --batches 32 \
-  --tag default --out $OUT/probe_default2.json 2>&1 | grep -v "import warp\|mujoco_warp"
-CB="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE"
-XLA_FLAGS="$CB" LEPJAX_CACHE_DIR=/tmp/jc_cb timeout $(left 470) $P --variants base gravcomp+it1 --tasks force:contact \
-  --batches 32 8192 --tag cmdbuf --out $OUT/probe_cmdbuf.json 2>&1 | grep -v "import warp\|mujoco_warp"
-timeout $(left 560) $P --variants base gravcomp+it1 --tasks reach --batches 32 8192 \
-  --tag default --out $OUT/probe_reach.json 2>&1 | grep -v "import warp\|mujoco_warp"
+export LEPJAX_CACHE_DIR=$(mktemp -d)
+timeout $(( ${LIMIT_S:-250} - ($(date +%s) - T0) )) python3 experiments/bench/probe_physics.py \
+  --variants ${VARIANTS:-base chol} --tasks ${TASKS:-force:contact} --batches ${BATCHES:-5824 23296} \
+  --target-s 0.5 --repeats 3 --out $OUT/probe_physics.json 2>&1 | grep -v "import warp\|mujoco_warp"
 echo "total $(( $(date +%s) - T0 )) s"
