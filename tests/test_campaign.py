@@ -4,6 +4,7 @@ test_campaign_plan.py).
 
 The end-to-end runs use the ``tiny`` preset on fig 3 alone (one task: four small units), which
 compile in a few minutes on a 2-core CPU and then come from the persistent compilation cache."""
+import errno
 import json
 import os
 import signal
@@ -98,6 +99,41 @@ def test_ctrl_c_while_claiming_leaves_no_claim(tmp_path, monkeypatch):
     assert claims.read(tmp_path / "a", "v")["worker"] == "worker-b"  # worker-a's beats leave it alone
     stalled.release()
     assert claims.read(tmp_path / "a", "v")["worker"] == "worker-b"
+
+
+def test_ctrl_c_as_the_claim_file_appears_frees_it_and_never_another_workers(tmp_path, monkeypatch):
+    """The interrupt the side-by-side Ctrl-C test once caught: KeyboardInterrupt right after the claim
+    file is created (it had left an empty ``fig3-noise.json`` behind). Ours is freed; a claim of another
+    worker the interrupt meets is kept; where hard links are refused, ``O_EXCL`` claims exclusively."""
+    real_link = os.link
+
+    def link_then_interrupt(src, dst):
+        real_link(src, dst)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(claims.os, "link", link_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        claims.claim(tmp_path, "u", "worker-a")
+    assert not list(tmp_path.iterdir())  # neither the claim nor its written copy
+    (tmp_path / "u.json").write_text(json.dumps({"worker": "worker-b", "heartbeat": time.time()}))
+
+    def interrupt(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(claims.os, "link", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        claims.claim(tmp_path, "u", "worker-a")
+    assert claims.read(tmp_path, "u")["worker"] == "worker-b" and [p.name for p in tmp_path.iterdir()] == ["u.json"]
+
+    def refused(src, dst):
+        raise PermissionError(errno.EPERM, "no hard links here")
+
+    monkeypatch.setattr(claims.os, "link", refused)
+    a = claims.claim(tmp_path, "v", "worker-a")
+    assert a is not None and claims.claim(tmp_path, "v", "worker-b") is None
+    assert claims.read(tmp_path, "v")["worker"] == "worker-a"
+    a.release()
+    assert claims.read(tmp_path, "v") is None
 
 
 def test_a_released_claim_stays_released_and_release_all_frees_one_its_caller_lost(tmp_path, monkeypatch):

@@ -1,11 +1,12 @@
 """One worker per unit: claims that several processes or hosts sharing a folder agree on.
 
-``claim(folder, name, worker)`` creates ``<folder>/<name>.json`` with ``O_CREAT | O_EXCL`` (atomic on
-local and NFS v3+ file systems), so exactly one worker gets a unit; the claim is refreshed by a
-heartbeat thread every ``HEARTBEAT_S`` while the unit runs. A claim whose heartbeat is older than
+``claim(folder, name, worker)`` creates ``<folder>/<name>.json`` only if it does not exist (a hard
+link of the written claim: atomic on local and NFS file systems), so exactly one worker gets a unit;
+the claim is refreshed by a heartbeat thread every ``HEARTBEAT_S`` while the unit runs. A claim whose heartbeat is older than
 ``ttl_s`` belongs to a dead worker: the next worker renames it away (an atomic rename, so one of
 several racing workers wins) and claims the unit itself. ``release`` deletes the claim.
 """
+import errno
 import json
 import os
 import socket
@@ -94,6 +95,33 @@ def release_all(folder, worker: str) -> None:
         c.release()
 
 
+def _create(path: Path, info: dict) -> bool:
+    """Create the claim file ``path`` holding ``info``, atomically and only if it does not exist: False
+    if it does. The content is written first and hard-linked into place (atomic on local and NFS file
+    systems), so a claim file is never half-written: an interrupt at any point leaves either no file of
+    ours or a whole one that says it is ours. Where hard links are refused, ``O_CREAT | O_EXCL``."""
+    tmp = path.with_name(f".claiming-{path.stem}-{uuid.uuid4().hex[:6]}")  # not *.json: never a claim
+    try:
+        tmp.write_text(json.dumps(info))
+        try:
+            os.link(tmp, path)
+            return True
+        except FileExistsError:
+            return False
+        except OSError as e:
+            if e.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.ENOSYS):
+                raise
+        try:  # no hard links here: an interrupt right after the create may leave an empty file,
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)  # which expires as unreadable
+        except FileExistsError:
+            return False
+        with os.fdopen(fd, "w") as f:
+            json.dump(info, f)
+        return True
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def claim(folder, name: str, worker: str, ttl_s: float = CLAIM_TTL_S):
     """A ``Claim`` on unit ``name`` for ``worker``, or None if a live claim of another worker holds it."""
     folder = Path(folder)
@@ -102,34 +130,30 @@ def claim(folder, name: str, worker: str, ttl_s: float = CLAIM_TTL_S):
     for _ in range(2):
         now = time.time()
         info = {"worker": worker, "host": socket.gethostname(), "pid": os.getpid(), "started": now, "heartbeat": now}
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            held = read(folder, name)
-            if held is None:  # unreadable: still being written by its claimer, unless it is ttl_s old
-                try:
-                    if time.time() - path.stat().st_mtime <= ttl_s:
-                        return None
-                except OSError:  # freed meanwhile: try again
-                    continue
-            elif not expired(held, ttl_s):
-                return None
-            try:  # take over an expired (or unreadable) claim: one racing worker wins the rename
-                os.rename(path, folder / f".expired-{name}-{uuid.uuid4().hex[:6]}.json")
-            except OSError:
-                return None
-            continue
         held = None
-        try:  # the file is ours from here: an interrupt (Ctrl-C) before the Claim is handed back frees it
-            with os.fdopen(fd, "w") as f:
-                json.dump(info, f)
-            held = Claim(path, info)
-            return held
+        try:  # an interrupt (Ctrl-C) anywhere from here until the Claim is handed back frees our file
+            if _create(path, info):
+                held = Claim(path, info)
+                return held
         except BaseException:
             if held is not None:
                 held.release()
-            path.unlink(missing_ok=True)
+            elif read(folder, name) == info:  # ours, whole (a file of another worker stays)
+                path.unlink(missing_ok=True)
             raise
+        held = read(folder, name)
+        if held is None:  # unreadable: still being written by its claimer, unless it is ttl_s old
+            try:
+                if time.time() - path.stat().st_mtime <= ttl_s:
+                    return None
+            except OSError:  # freed meanwhile: try again
+                continue
+        elif not expired(held, ttl_s):
+            return None
+        try:  # take over an expired (or unreadable) claim: one racing worker wins the rename
+            os.rename(path, folder / f".expired-{name}-{uuid.uuid4().hex[:6]}.json")
+        except OSError:
+            return None
     return None
 
 
