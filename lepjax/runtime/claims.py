@@ -2,9 +2,9 @@
 
 ``claim(folder, name, worker)`` creates ``<folder>/<name>.json`` only if it does not exist (a hard
 link of the written claim: atomic on local and NFS file systems), so exactly one worker gets a unit;
-the claim is refreshed by a heartbeat thread every ``HEARTBEAT_S`` while the unit runs. A claim whose heartbeat is older than
-``ttl_s`` belongs to a dead worker: the next worker renames it away (an atomic rename, so one of
-several racing workers wins) and claims the unit itself. ``release`` deletes the claim.
+the claim is refreshed by a heartbeat thread every ``HEARTBEAT_S`` while the unit runs. A claim whose
+heartbeat is older than ``ttl_s`` belongs to a dead worker: the next worker renames it away (an atomic
+rename, so one of several racing workers wins) and claims the unit itself. ``release`` deletes the claim.
 """
 import errno
 import json
