@@ -208,6 +208,19 @@ def test_profile_iteration_cases_parse_or_name_the_bad_one():
             parse(bad)
 
 
+def test_profile_iteration_compiles_with_mjx_cholesky_and_records_it(tmp_path):
+    """``--cholesky mjx`` (the env as shipped up to session 37) compiles a case and records the flag,
+    so one call can time the shipped env against it; a bad kind is one argparse line."""
+    mod = _bench_script("profile_iteration")
+    out = tmp_path / "p.json"
+    mod.main(["--task", "reach", "--cases", "ddpg:2:2:1", "--cycles", "1", "--replay", "1000", "--cholesky", "mjx",
+              "--compile-only", "--out", str(out)])
+    doc = json.loads(out.read_text())
+    assert doc["meta"]["config"]["cholesky"] == "mjx" and doc["kernels"]["ddpg:2:2:1"]["loop_bodies"]
+    with pytest.raises(SystemExit):
+        mod.main(["--cholesky", "lapack", "--out", str(out)])
+
+
 def test_bench_lep_fit_times_both_fits_and_refuses_a_bad_chunk(tmp_path):
     """``bench_lep_fit``: rows for one program per h and for all h in one program (whose LEPs agree to
     float rounding), then their ratio; a step count that is no multiple of a chunk is one line."""
@@ -225,18 +238,18 @@ def test_bench_lep_fit_times_both_fits_and_refuses_a_bad_chunk(tmp_path):
 
 def test_probe_physics_times_a_table_free_task(tmp_path, monkeypatch):
     """``probe_physics`` builds every variant from the scene with the table, which every task's env uses:
-    a reach row (no table contact) is timed, where the arm-alone model once raised an IndexError; the
-    written-out Cholesky gives the same rewards; each row counts its kernels per loop body."""
+    a reach row (no table contact) is timed, where the arm-alone model once raised an IndexError; MJX's
+    own Cholesky (cusolver) gives the rewards of the shipped written-out one; each row counts its kernels per loop body."""
 
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "experiments" / "bench"))
     out = tmp_path / "physics.json"
     assert _bench_script("probe_physics").main(
-        ["--variants", "base", "chol", "--tasks", "reach", "--batches", "2", "--chunk", "2", "--target-s", "0.001",
+        ["--variants", "base", "cusolver", "--tasks", "reach", "--batches", "2", "--chunk", "2", "--target-s", "0.001",
          "--max-chunks", "1", "--repeats", "1", "--out", str(out)]) == 0
-    base, chol = json.loads(out.read_text())["rows"]
+    base, cusolver = json.loads(out.read_text())["rows"]
     assert (base["task"], base["batch"], base["contact_frac"]) == ("reach", 2, 0.0) and base["ms_per_ctrl_step"] > 0
-    assert chol["variant"] == "chol" and chol["reward_mean"] == pytest.approx(base["reward_mean"], rel=1e-4)
-    assert all(len(r["kernels_per_loop_body"]) >= 2 for r in (base, chol))  # the control step and its physics
+    assert cusolver["variant"] == "cusolver" and cusolver["reward_mean"] == pytest.approx(base["reward_mean"], rel=1e-4)
+    assert all(len(r["kernels_per_loop_body"]) >= 2 for r in (base, cusolver))  # the control step and its physics
 
 
 def test_a_train_case_takes_the_ddpg_preset():

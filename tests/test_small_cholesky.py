@@ -1,10 +1,13 @@
 """The unrolled Cholesky factor / solve (lepjax/envs/small_cholesky.py) against jax's, and the env's
-physics with it swapped into MJX: no cuSOLVER call left, the same trajectory up to float rounding."""
+physics, which traces it into MJX: no cuSOLVER call left, the same trajectory as MJX's own up to float
+rounding."""
+import threading
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lepjax.envs import make
+from lepjax.envs import KukaEnv, make
 from lepjax.envs import small_cholesky as S
 from lepjax.experiments import bench
 
@@ -42,16 +45,45 @@ def test_the_swap_replaces_jax_only_while_active_and_keeps_large_or_lower_factor
     assert "cholesky" in big and "cholesky" in lower and "cholesky" in plain and "triangular_solve" in plain
 
 
-def test_the_force_env_pressing_on_the_table_steps_alike_with_the_swap_and_calls_no_factorisation():
+def test_the_swap_is_per_thread():
+    """A program traced in another thread while one thread is inside ``unrolled_cholesky()`` (the
+    campaign compiles ahead in threads) keeps jax's factor, and the reverse (two functions: jax caches
+    a trace by function and shapes, not by the swap)."""
+    def factor(a):
+        return jax.scipy.linalg.cho_factor(a)[0]
+
+    def factor_too(a):
+        return jax.scipy.linalg.cho_factor(a)[0]
+
+    a = _spd(7, 3)
+    inside, traced, jaxprs = threading.Event(), threading.Event(), {}
+
+    def hold_the_swap():
+        with S.unrolled_cholesky():
+            inside.set()
+            traced.wait(30)
+            jaxprs["held"] = str(jax.make_jaxpr(factor)(a))
+
+    t = threading.Thread(target=hold_the_swap)
+    t.start()
+    inside.wait(30)
+    jaxprs["other"] = str(jax.make_jaxpr(factor_too)(a))
+    traced.set()
+    t.join(30)
+    assert "cholesky" in jaxprs["other"] and "cholesky" not in jaxprs["held"]
+
+
+def test_the_force_env_pressing_on_the_table_steps_as_with_mjx_cholesky_and_calls_no_factorisation():
     """From a pose with the tip on the table (contacts in the Newton solver's Hessian), 30 control
-    steps pressing down with some noise: every MJX Cholesky (mass matrix, implicit-fast integrator, Newton
-    Hessian) is swapped out, and joint positions and contact force agree with the shipped physics."""
-    env = make("force")
+    steps pressing down with some noise: the shipped env traces no MJX Cholesky (mass matrix,
+    implicit-fast integrator, Newton Hessian), ``cholesky="mjx"`` all of them, and joint positions and
+    contact force agree."""
+    env, env_mjx = make("force"), KukaEnv("force", cholesky="mjx")
     states, params = bench.init_states(env, 2, "contact")
     push = jnp.zeros(7).at[1].set(0.1)  # the shoulder's torque presses the tip down (about 5 N)
     actions = push + 0.03 * jax.random.uniform(jax.random.PRNGKey(3), (30, 2, 7), minval=-1, maxval=1)
 
-    def make_rollout():  # a new function each time: jax caches traces by function
+    def make_rollout(env):
         def rollout(s):
             def body(s, a):
                 _, s, _, _, _ = jax.vmap(env.step, in_axes=(None, 0, 0, 0))(None, s, a, params)
@@ -59,11 +91,11 @@ def test_the_force_env_pressing_on_the_table_steps_alike_with_the_swap_and_calls
             return jax.lax.scan(body, s, actions)[1]
         return rollout
 
-    with S.unrolled_cholesky():
-        jaxpr = str(jax.make_jaxpr(make_rollout())(states))
-        q_swapped, f_swapped = jax.jit(make_rollout())(states)
+    jaxpr_mjx, jaxpr = (str(jax.make_jaxpr(make_rollout(e))(states)) for e in (env_mjx, env))  # MJX's first
     assert "cholesky" not in jaxpr and "triangular_solve" not in jaxpr
-    q, f = jax.jit(make_rollout())(states)
+    assert "cholesky" in jaxpr_mjx and "triangular_solve" in jaxpr_mjx
+    q_swapped, f_swapped = jax.jit(make_rollout(env))(states)
+    q, f = jax.jit(make_rollout(env_mjx))(states)
     assert float(jnp.abs(f[..., 2]).min()) > 1.0, "the tip should stay pressed on the table"
     np.testing.assert_allclose(q_swapped, q, atol=1e-6)  # 5e-10 rad seen on this CPU
     np.testing.assert_allclose(f_swapped, f, atol=1e-2)  # 2e-6 N here, 1.2e-3 N in a clean-clone CI: stiff contact

@@ -8,21 +8,21 @@ physics steps, ...).
 
 Variants (joined with '+', e.g. ``owngrav+it4``), all relative to the shipped model:
   base        the env as shipped (Newton with the MJCF's iterations, gravity compensation inside
-              MuJoCo: gravcomp through the actuators, clamped at the torque limits).
+              MuJoCo: gravcomp through the actuators, clamped at the torque limits; MJX's small
+              Cholesky factors written out, ``lepjax.envs.small_cholesky``).
   owngrav     gravity compensation as lepjax did it up to commit 201960f: no gravcomp in the model,
               our own g(q) (``arm.gravity_torque``) after an extra ``mjx.kinematics`` pass per
               physics step, torque clipped by us. Same physics to float rounding.
   itN         solver iterations = N (N > 1 wraps MJX's Newton solver in a ``while_loop``).
   lsN         line-search iterations = N.
-  chol        MJX's dense Cholesky factor / solve written out element by element
-              (``lepjax.envs.small_cholesky``): the same physics to float rounding, no cuSOLVER calls.
+  cusolver    MJX's own dense Cholesky factor / solve (``KukaEnv(cholesky="mjx")``: cuSOLVER calls on
+              a GPU), as shipped up to session 37: the same physics to float rounding.
 
 XLA flags (e.g. CUDA-graph command buffers) are process-wide: run the script once per flag set.
 
     python experiments/bench/probe_physics.py --variants base it4 owngrav+it4 --tasks force:contact --batches 32 4096
 """
 import argparse
-import contextlib
 import json
 import os
 import platform
@@ -39,18 +39,16 @@ from mujoco import mjx  # noqa: E402
 
 from lepjax.envs import arm as A  # noqa: E402
 from lepjax.envs.kuka import KukaEnv  # noqa: E402
-from lepjax.envs.small_cholesky import unrolled_cholesky  # noqa: E402
 
 
 class VariantEnv(KukaEnv):
     """A KukaEnv whose MuJoCo model / physics step differ in the settings named by ``variant``."""
 
     def __init__(self, task: str, variant: str):
-        super().__init__(task)
-        self.variant = variant
         parts = variant.split("+")
+        super().__init__(task, cholesky="mjx" if "cusolver" in parts else "unrolled")
+        self.variant = variant
         self.owngrav = "owngrav" in parts
-        self.chol = "chol" in parts
         spec = mujoco.MjSpec.from_file(str(A.TABLE_XML))  # the scene every task's env uses (arm.py)
         if self.owngrav:  # ngravcomp is fixed at compile time: change the spec, not the model
             for body in spec.bodies:
@@ -59,7 +57,7 @@ class VariantEnv(KukaEnv):
                 joint.actgravcomp = False
         m = spec.compile()
         for part in parts:
-            if part in ("base", "owngrav", "chol"):
+            if part in ("base", "owngrav", "cusolver"):
                 continue
             if part.startswith("it"):
                 m.opt.iterations = int(part[2:])
@@ -70,10 +68,6 @@ class VariantEnv(KukaEnv):
         self.mj_model = m
         self.mjx_model = mjx.put_model(m)
         self.arm.mj_model, self.arm.mjx_model = m, self.mjx_model
-
-    def step(self, key, state, action, params):
-        with unrolled_cholesky() if self.chol else contextlib.nullcontext():  # the swap is traced in
-            return super().step(key, state, action, params)
 
     def physics_step(self, d, action):
         if not self.owngrav:

@@ -41,6 +41,7 @@ import jax  # noqa: E402
 
 from lepjax import envs, replay  # noqa: E402
 from lepjax.agents import ddpg  # noqa: E402
+from lepjax.envs.kuka import CHOLESKY_KINDS  # noqa: E402
 from lepjax.exploration import NOISE_NAMES  # noqa: E402
 from lepjax.experiments import device_trace  # noqa: E402
 from lepjax.experiments.bench import TrainCase  # noqa: E402
@@ -230,6 +231,9 @@ def main(argv=None):
     ap.add_argument("--task", default="force")
     ap.add_argument("--cases", nargs="+", default=["ddpg:800:16:1", "ddpg:800:16:101", "ddpg:800:8:1",
                                                     "ddpg:1600:16:1", "lep:320:16:1", "ppo:180:16:0"])
+    ap.add_argument("--cholesky", default="unrolled", choices=CHOLESKY_KINDS,
+                    help="how the env traces MJX's small Cholesky factors (KukaEnv(cholesky=...)): written out, "
+                         "as shipped, or MJX's own (cuSOLVER on a GPU)")
     ap.add_argument("--cycles", type=int, default=5, help="DDPG cycles per timed chunk")
     ap.add_argument("--replay", type=int, default=20_000, help="replay capacity per lane (transitions)")
     ap.add_argument("--replay-dtype", default="float32", choices=sorted(replay.DTYPES),
@@ -244,7 +248,7 @@ def main(argv=None):
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     t_start = time.time()
-    env = envs.make(args.task)
+    env = envs.make(args.task) if args.cholesky == "unrolled" else envs.KukaEnv(args.task, cholesky=args.cholesky)
     doc = {"meta": run_metadata(vars(args)), "device": str(jax.devices()[0]),
            "device_kind": jax.devices()[0].device_kind, "rows": []}
     out = Path(args.out)

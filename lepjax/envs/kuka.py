@@ -13,13 +13,19 @@ velocities (7) [rad/s], contact force on the tip in the world frame (3) [N, +z =
 Action (7,) in [-1, 1]; joint torque tau = clip(ACTION_TORQUE_SCALE * a + g(q), +-TORQUE_LIMITS), with
 g(q) recomputed every physics step (as the KUKA controller adds it on board). The MJCF does the g(q)
 and the clip inside MuJoCo (gravcomp through the actuators, robots/kuka_lwr/README.md "Control").
+
+The physics is traced with MJX's small Cholesky factors written out (``small_cholesky``; the same
+physics to float rounding, no cuSOLVER calls on a GPU); ``KukaEnv(cholesky="mjx")`` keeps MJX's own.
 """
+import contextlib
+
 import jax
 import jax.numpy as jnp
 from mujoco import mjx
 
 from lepjax.envs import arm as A
 from lepjax.envs import kuka_constants as C
+from lepjax.envs import small_cholesky
 from lepjax.envs import tasks as T
 from lepjax.envs.base import check_action
 from lepjax.pytree import pytree_dataclass
@@ -38,16 +44,23 @@ class KukaState:
     force: jax.Array
 
 
+CHOLESKY_KINDS = ("unrolled", "mjx")  # written out (small_cholesky) / MJX's jax.scipy.linalg calls
+
+
 class KukaEnv:
-    """``KukaEnv()``: every task, from the instance; ``KukaEnv(task)``: one of ``kuka_constants.TASKS``."""
+    """``KukaEnv()``: every task, from the instance; ``KukaEnv(task)``: one of ``kuka_constants.TASKS``.
+    ``cholesky``: one of ``CHOLESKY_KINDS``, how MJX's small dense factorisations are traced."""
 
     observation_size = 17
     action_size = C.N_JOINTS
 
-    def __init__(self, task: str | None = None):
+    def __init__(self, task: str | None = None, cholesky: str = "unrolled"):
         if task is not None and task not in C.TASKS:
             raise ValueError(f"unknown KUKA task {task!r}; expected one of {C.TASKS} (or None: all tasks)")
+        if cholesky not in CHOLESKY_KINDS:
+            raise ValueError(f"unknown cholesky={cholesky!r}; expected one of {CHOLESKY_KINDS}")
         self.task = task
+        self.cholesky = cholesky
         self.name = task or "kuka"
         self.has_table = None if task is None else task in C.TABLE_TASKS  # per instance in the multi env
         self.episode_length = C.MAX_EPISODE_STEPS if task is None else C.EPISODE_STEPS[task]
@@ -62,7 +75,9 @@ class KukaEnv:
         self._vel_guard = jnp.asarray(C.SAFETY_VELOCITY_FACTOR * C.VELOCITY_LIMITS, jnp.float32)
 
     def __repr__(self):
-        return f"KukaEnv({self.task!r})" if self.task else "KukaEnv()"
+        args = [repr(self.task)] if self.task else []
+        args += [] if self.cholesky == "unrolled" else [f"cholesky={self.cholesky!r}"]
+        return f"KukaEnv({', '.join(args)})"
 
     # -- task instances ------------------------------------------------------------------------------
     def sample_params(self, key: jax.Array, task=None) -> T.TaskParams:
@@ -146,8 +161,9 @@ class KukaEnv:
         def sub(d, _):
             return self.physics_step(d, a), None
 
-        d, _ = jax.lax.scan(sub, state.data, None, length=C.CONTROL_SUBSTEPS)
-        d = self.refresh(d)
+        with small_cholesky.unrolled_cholesky() if self.cholesky == "unrolled" else contextlib.nullcontext():
+            d, _ = jax.lax.scan(sub, state.data, None, length=C.CONTROL_SUBSTEPS)
+            d = self.refresh(d)
         new = self._measure(d, state.t + 1, state.ee_pos)
         obs = self.observation(new)
         terms = T.reward_terms(params, new.ee_pos, new.ee_vel, new.tilt, new.force)

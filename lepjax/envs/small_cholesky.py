@@ -7,10 +7,16 @@ trsm with their pointer set-up, about 11 kernels per env step and 15 % of its ke
 "The traced profile"). Written out, the n (n + 1) / 2 entries of the factor are plain arithmetic that
 XLA fuses with its neighbours. The same factor up to float rounding (tests/test_small_cholesky.py).
 
-``unrolled_cholesky()`` swaps the two functions while a program is traced (the swap is in the jaxpr,
-so it is needed only around the trace); matrices larger than ``MAX_UNROLLED_N`` keep jax's.
+``KukaEnv`` traces its physics inside ``unrolled_cholesky()`` (``KukaEnv(cholesky="mjx")``: MJX's
+own): on an H100 the env step alone is x1.21 faster at 5 824 envs and x1.48 at 23 296 (BENCHMARKS.md,
+"The written-out Cholesky"). The swap is in the jaxpr, so it is needed only around the trace; matrices
+larger than ``MAX_UNROLLED_N`` keep jax's. It is per thread (a ``ContextVar``): a program traced in
+another thread at the same time (the campaign compiles ahead in threads) keeps whatever it asked for.
 """
 import contextlib
+import contextvars
+import functools
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -45,26 +51,47 @@ def cho_solve_upper(u: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.stack(x)
 
 
+_ACTIVE = contextvars.ContextVar("lepjax_unrolled_cholesky", default=False)
+_INSTALL_LOCK = threading.Lock()
+_JAX_OWN = {}  # jax's cho_factor / cho_solve, once the dispatching ones are in their place
+
+
+def _install_dispatch() -> None:
+    """Put, once per process, ``cho_factor`` / ``cho_solve`` in ``jax.scipy.linalg`` that are jax's own
+    unless ``unrolled_cholesky()`` is active in the calling thread (then the unrolled ones, for
+    unbatched matrices of at most ``MAX_UNROLLED_N`` rows and MJX's upper factor)."""
+    with _INSTALL_LOCK:
+        if _JAX_OWN:
+            return
+        linalg = jax.scipy.linalg
+        factor, solve = linalg.cho_factor, linalg.cho_solve
+
+        @functools.wraps(factor)
+        def cho_factor(a, *args, **kwargs):
+            lower = kwargs.get("lower", args[0] if args else False)
+            if not _ACTIVE.get() or lower or jnp.ndim(a) != 2 or a.shape[-1] > MAX_UNROLLED_N:
+                return factor(a, *args, **kwargs)
+            return cholesky_upper(a), False
+
+        @functools.wraps(solve)
+        def cho_solve(c_and_lower, b, *args, **kwargs):
+            c, lower = c_and_lower
+            if (not _ACTIVE.get() or lower or jnp.ndim(c) != 2 or c.shape[-1] > MAX_UNROLLED_N
+                    or jnp.shape(b)[0] != c.shape[-1]):
+                return solve(c_and_lower, b, *args, **kwargs)
+            return cho_solve_upper(c, b)
+
+        _JAX_OWN.update(cho_factor=factor, cho_solve=solve)
+        linalg.cho_factor, linalg.cho_solve = cho_factor, cho_solve
+
+
 @contextlib.contextmanager
 def unrolled_cholesky():
-    """While active, ``jax.scipy.linalg.cho_factor`` / ``cho_solve`` on matrices of at most
-    ``MAX_UNROLLED_N`` rows are the unrolled ones (the upper factor: MJX's convention)."""
-    linalg = jax.scipy.linalg
-    factor, solve = linalg.cho_factor, linalg.cho_solve
-
-    def cho_factor(a, lower=False, overwrite_a=False, check_finite=True):
-        if lower or a.ndim != 2 or a.shape[-1] > MAX_UNROLLED_N:
-            return factor(a, lower=lower, overwrite_a=overwrite_a, check_finite=check_finite)
-        return cholesky_upper(a), False
-
-    def cho_solve(c_and_lower, b, overwrite_b=False, check_finite=True):
-        c, lower = c_and_lower
-        if lower or c.ndim != 2 or c.shape[-1] > MAX_UNROLLED_N or b.shape[0] != c.shape[-1]:
-            return solve(c_and_lower, b, overwrite_b=overwrite_b, check_finite=check_finite)
-        return cho_solve_upper(c, b)
-
-    linalg.cho_factor, linalg.cho_solve = cho_factor, cho_solve
+    """While active in this thread, ``jax.scipy.linalg.cho_factor`` / ``cho_solve`` on matrices of at
+    most ``MAX_UNROLLED_N`` rows are the unrolled ones (the upper factor: MJX's convention)."""
+    _install_dispatch()
+    token = _ACTIVE.set(True)
     try:
         yield
     finally:
-        linalg.cho_factor, linalg.cho_solve = factor, solve
+        _ACTIVE.reset(token)
