@@ -6,6 +6,7 @@ import threading
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from lepjax.envs import KukaEnv, make
 from lepjax.envs import small_cholesky as S
@@ -79,6 +80,9 @@ def test_the_force_env_pressing_on_the_table_steps_as_with_mjx_cholesky_and_call
     implicit-fast integrator, Newton Hessian), ``cholesky="mjx"`` all of them, and joint positions and
     contact force agree."""
     env, env_mjx = make("force"), KukaEnv("force", cholesky="mjx")
+    assert repr(env_mjx) == "KukaEnv('force', cholesky='mjx')"
+    with pytest.raises(ValueError, match="unknown cholesky='lapack'; expected one of"):
+        KukaEnv("force", cholesky="lapack")
     states, params = bench.init_states(env, 2, "contact")
     push = jnp.zeros(7).at[1].set(0.1)  # the shoulder's torque presses the tip down (about 5 N)
     actions = push + 0.03 * jax.random.uniform(jax.random.PRNGKey(3), (30, 2, 7), minval=-1, maxval=1)
